@@ -181,6 +181,24 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                        description="Report the autopilot, check the parameters that matter, measure the link; "
                                    "arms only with --arm and a typed confirmation.")
     _delegate(p, "drivers.bench", command == "bench")
+    p = sub.add_parser("identify", help="fit the control model's time constants and gains from a step-test log",
+                       description="Read a flight log of step responses, fit tau/k per axis, and write them "
+                                   "to the vehicle's control config.")
+    _delegate(p, "groundstation.control.identify", command == "identify")
+    p = sub.add_parser("fly", help="fly real (or SITL) drones: mocap in, setpoints out, PSL at a prompt",
+                       description="The ground station: one fixed-rate loop per drone from mocap poses to "
+                                   "MAVLink setpoints, directed by PSL sentences.")
+    _delegate(p, "groundstation.runtime", command == "fly")
+    p = sub.add_parser("sim", help="the simulated world: SITL fakes, NatNet fake, scripted actors, the ground station",
+                       description="Fly one of the paper's scenarios over real sockets, at a prompt or from a "
+                                   "script; --json prints the run's summary.")
+    _delegate(p, "groundstation.sim", command == "sim")
+    p = sub.add_parser("replay", help="run the loop against a recorded take and the SITL fake",
+                       description="Replay a .gsrec take as the actors' mocap and fly the SITL fake against it.")
+    _delegate(p, "groundstation.sim", command == "replay")
+    p = sub.add_parser("report", help="draw a flight log: top-down paths, framing error, tracking (PNG)",
+                       description="Plots of a flight log, like the paper's figures.")
+    _delegate(p, "groundstation.report", command == "report")
     mocap = sub.add_parser("mocap", help="motion capture: record, replay, bridge, serve")
     msub = mocap.add_subparsers(dest="mocap_command", required=True)
     from mocap import cli as mocap_cli
