@@ -169,10 +169,27 @@ def rounded_rectangle(center: Vec2, size: Vec2, radius: float, per_corner: int =
 
 
 @dataclass(frozen=True)
+class DroneStart:
+    """Where a scenario's drone waits: ``home`` (x, y) on the floor (m, ENU), ``heading``
+    (rad, CCW from +x), its mocap ``body`` name and the SITL ``autopilot`` personality."""
+
+    name: str
+    body: str
+    autopilot: str = "ardupilot"
+    home: Vec2 = (-3.0, -2.0)
+    heading: float = 0.0
+
+
+@dataclass(frozen=True)
 class Scenario:
+    """A scene: scripted ``actors``, the ``drones`` that film it, and a default ``script``
+    (the operator's lines, groundstation/operator.py) that flies it."""
+
     name: str
     description: str
     actors: Mapping[str, ActorScript]
+    drones: Mapping[str, DroneStart] = field(default_factory=dict)
+    script: str = ""
 
     def sources(self) -> dict:
         """name -> callable(t) -> Pose, for :class:`fakes.natnet.NatNetServer`."""
@@ -225,6 +242,38 @@ def _actor(name: str, t: Mapping, where: str) -> tuple[ActorScript, str | None]:
     return script, (str(face) if face is not None else None)
 
 
+def _drones(sname: str, table: object) -> dict[str, DroneStart]:
+    """``[NAME.drones.D1] body, autopilot, home = [x, y], heading_deg``; default one drone D1."""
+    if table is None:
+        return {"D1": DroneStart("D1", "drone1")}
+    if not isinstance(table, Mapping) or not table:
+        raise ConfigError(f"scenarios.toml: {sname}.drones: expected [{sname}.drones.NAME] tables")
+    out = {}
+    for i, (name, t) in enumerate(table.items()):
+        where = f"scenarios.toml: {sname}.drones.{name}"
+        if not isinstance(t, Mapping):
+            raise ConfigError(f"{where}: expected a table")
+        unknown = set(t) - {"body", "autopilot", "home", "heading_deg"}
+        if unknown:
+            raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r} (known: body, autopilot, home, heading_deg)")
+        autopilot = str(t.get("autopilot", "ardupilot"))
+        if autopilot not in ("ardupilot", "px4"):
+            raise ConfigError(f"{where}.autopilot: expected 'ardupilot' or 'px4', got {autopilot!r}")
+        home = t.get("home", [-3.0, -2.0 + 2.0 * i])
+        if not isinstance(home, list) or len(home) != 2:
+            raise ConfigError(f"{where}.home: expected [x, y] in metres, got {home!r}")
+        out[name] = DroneStart(name, str(t.get("body", f"drone{i + 1}")), autopilot,
+                               (_num(home[0], f"{where}.home[0]"), _num(home[1], f"{where}.home[1]")),
+                               math.radians(_num(t.get("heading_deg", 0.0), f"{where}.heading_deg")))
+    return out
+
+
+def _script(sname: str, text: object) -> str:
+    if not isinstance(text, str):
+        raise ConfigError(f"scenarios.toml: {sname}.script: expected a string of script lines")
+    return text
+
+
 def scenarios_from_raw(raw: Mapping) -> dict[str, Scenario]:
     """Every scenario of a parsed scenarios.toml; ``face = "B"`` turns to B's final spot."""
     out = {}
@@ -245,7 +294,8 @@ def scenarios_from_raw(raw: Mapping) -> dict[str, Scenario]:
             built[aname] = ActorScript(s.name, s.waypoints, s.speed, s.pauses, s.loop, s.heading,
                                        math.atan2(b[1] - a[1], b[0] - a[0]), s.turn_rate, s.eye_height,
                                        s.start_delay)
-        out[sname] = Scenario(sname, str(st.get("description", "")), built)
+        out[sname] = Scenario(sname, str(st.get("description", "")), built, _drones(sname, st.get("drones")),
+                              _script(sname, st.get("script", "")))
     return out
 
 

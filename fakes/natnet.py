@@ -44,7 +44,7 @@ class NatNetServer:
                  data_port: int = 0, multicast_group: str | None = None, *, drop_probability: float = 0.0,
                  seed: int = 0, ids: Mapping[str, int] | None = None, client_timeout_s: float = 10.0,
                  app_name: str = "Motive (groundstation fake)", exposure_latency_s: float = 0.004,
-                 multicast_ttl: int = 1):
+                 multicast_ttl: int = 1, time_scale: float = 1.0):
         self.version = nn.check_version(version)
         self.rate_hz = float(rate_hz)
         self.host, self._command_port, self._data_port = host, command_port, data_port
@@ -68,6 +68,7 @@ class NatNetServer:
         self._data_sock: socket.socket | None = None
         self._task: asyncio.Task | None = None
         self._t0 = 0.0
+        self.time_scale = float(time_scale)  # scene seconds per wall second (sim --speed)
 
     # -- controls -----------------------------------------------------------------
     def occlude(self, name: str, occluded: bool = True) -> None:
@@ -110,6 +111,10 @@ class NatNetServer:
                               stamp_mid_exposure=now - int(self.exposure_latency_s * CLOCK_HZ),
                               stamp_data_received=now - int(0.001 * CLOCK_HZ), stamp_transmit=now)
 
+    def scene_time(self) -> float:
+        """Seconds of the scene since start: wall seconds times ``time_scale``."""
+        return (time.monotonic() - self._t0) * self.time_scale
+
     def _reply(self, msg: nn.Message, addr) -> None:
         if self._cmd is not None:
             self._cmd.sendto(nn.encode(msg, self.version), addr)
@@ -128,7 +133,7 @@ class NatNetServer:
         elif isinstance(msg, nn.RequestModelDef):
             self._reply(self.model(), addr)
         elif isinstance(msg, nn.RequestFrame):
-            self._reply(self.frame(time.monotonic() - self._t0), addr)
+            self._reply(self.frame(self.scene_time()), addr)
         elif isinstance(msg, nn.Disconnect):
             self.clients.pop(addr, None)
         elif isinstance(msg, nn.Request):
@@ -177,7 +182,7 @@ class NatNetServer:
         next_t = loop.time()
         while True:
             next_t += period
-            self.step(time.monotonic() - self._t0)
+            self.step(self.scene_time())
             delay = next_t - loop.time()
             if delay < -period:  # fell behind: do not burst to catch up
                 next_t = loop.time()
