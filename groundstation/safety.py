@@ -1,15 +1,21 @@
-"""Safety rules that any camera position must respect: the geofence and actor clearance.
+"""Safety: the rules any camera position must respect (the geofence and actor
+clearance), and the per-drone supervisor that decides each tick whether the drone flies,
+holds, lands or stops streaming.
 
-Pure functions over positions (m, world ENU); the planner and the CLI both ask them.
+Pure functions over positions (m, world ENU) and frozen values; the planner, the CLI and
+the runtime ask them.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
 
-from groundstation.config import ArenaConfig
+from groundstation.config import ArenaConfig, ConfigError, load_raw, number
 from groundstation.framing.vec import Vec
+from groundstation.types import Pose
 
 
 def geofence_bounds(arena: ArenaConfig) -> tuple[Vec, Vec]:
@@ -42,3 +48,370 @@ def clearance_warnings(arena: ArenaConfig, position: Vec, actors: Mapping[str, V
                    "x [{:.2f}, {:.2f}], y [{:.2f}, {:.2f}], z [{:.2f}, {:.2f}] m".format(
                        *position, lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
     return out
+
+
+# ---------------------------------------------------------------------------
+# The supervisor: what the drone may do this tick, given what is known of it
+# ---------------------------------------------------------------------------
+#
+# Pure: the runtime keeps a SupervisorState per drone and calls supervise() every tick
+# with that tick's SupervisorInputs and its clock t (s); it obeys the Decision's action
+# and shows and logs its events. Timeouts (config/arena.toml [safety]):
+#
+# * the drone's own mocap older than mocap_hold_timeout (0.1 s: five 50 Hz ticks, ~12
+#   frames at 120 Hz) -> "hold" (level, zero climb); back and fresh for mocap_resume
+#   (0.1 s) -> "fly" again. A 50 ms drop is ridden through; a 200 ms drop holds for
+#   about 0.2 s and flies on.
+# * lost for longer than mocap_land_timeout (0.5 s, counted from the last good pose) ->
+#   "land", latched until the drone is disarmed: levelled but without position, a drone
+#   drifts ~0.15 m/s (TECHNICAL_NOTES 7.2a), so it comes down before it can reach a wall.
+# * a NaN pose, or frozen_frames new frames with exactly the same position and
+#   orientation bytes while airborne (a flying drone never repeats to the bit; on the
+#   ground a noiseless simulator may), count as lost from the first bad frame.
+# * planner or controller failure -> "hold" (never the last setpoint again); failing for
+#   failure_land_timeout (2 s) -> "land".
+# * battery at or below low_battery (fraction) while airborne -> "land" (latched);
+#   below battery_warning an event once.
+# * the autopilot link lost -> "stop-streaming" (nothing can reach the vehicle; the
+#   event says what its own failsafe does); the link back while airborne -> "land".
+# * the drone outside the geofence by more than geofence_tolerance -> "land".
+# "fly" means no override: the planner's and the operator's commands go through.
+
+ACTIONS = ("fly", "hold", "land", "stop-streaming")
+
+#: [safety] keys of arena.toml read here (actor_radius belongs to ArenaConfig)
+_SAFETY_KEYS = ("actor_radius", "mocap_hold_timeout", "mocap_land_timeout", "mocap_resume",
+                "frozen_frames", "failure_land_timeout", "low_battery", "battery_warning",
+                "takeoff_mocap_max_age", "takeoff_min_battery", "geofence_tolerance")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Supervisor limits: times in s, battery as a fraction [0, 1], distances in m."""
+
+    mocap_hold_timeout: float = 0.1
+    mocap_land_timeout: float = 0.5
+    mocap_resume: float = 0.1
+    frozen_frames: int = 5
+    failure_land_timeout: float = 2.0
+    low_battery: float = 0.15
+    battery_warning: float = 0.25
+    takeoff_mocap_max_age: float = 0.1
+    takeoff_min_battery: float = 0.3
+    geofence_tolerance: float = 0.3
+
+
+def safety_config(raw: Mapping[str, Any] | None, where: str = "arena.toml") -> SafetyConfig:
+    """The ``[safety]`` table of arena.toml as a SafetyConfig (every key optional);
+    an unknown key or a bad value is a ConfigError naming file and key."""
+    table = dict(raw or {})
+    kw: dict[str, Any] = {}
+    for key, value in table.items():
+        w = f"{where}: safety.{key}"
+        if key not in _SAFETY_KEYS:
+            raise ConfigError(f"{where}: unknown key safety.{key} (known: {', '.join(_SAFETY_KEYS)})")
+        if key == "actor_radius":
+            continue
+        if key == "frozen_frames":
+            if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+                raise ConfigError(f"{w}: must be an integer of at least 2, got {value!r}")
+            kw[key] = value
+        elif key in ("low_battery", "battery_warning", "takeoff_min_battery"):
+            v = number(value, w)
+            if not 0.0 <= v <= 1.0:
+                raise ConfigError(f"{w}: must be a fraction within [0, 1], got {value!r}")
+            kw[key] = v
+        else:
+            kw[key] = number(value, w, positive=key != "geofence_tolerance")
+            if kw[key] < 0:
+                raise ConfigError(f"{w}: must not be negative, got {value!r}")
+    cfg = SafetyConfig(**kw)
+    if cfg.mocap_land_timeout <= cfg.mocap_hold_timeout:
+        raise ConfigError(f"{where}: safety.mocap_land_timeout ({cfg.mocap_land_timeout}) must be "
+                          f"longer than safety.mocap_hold_timeout ({cfg.mocap_hold_timeout})")
+    return cfg
+
+
+def load_safety_config(user_dir: str | Path | None = None) -> SafetyConfig:
+    """The shipped [safety] table with the user folder's keys on top."""
+    return safety_config(load_raw(user_dir).get("arena.toml", {}).get("safety", {}))
+
+
+@dataclass(frozen=True)
+class SupervisorInputs:
+    """What the runtime knows of one drone this tick.
+
+    ``mocap_age`` (s) since the drone's own latest mocap pose (None: never seen);
+    ``pose`` that pose (for the NaN and frozen checks); ``pose_valid`` False when the
+    tracker itself marks it bad; ``battery`` fraction or None (unknown: no action);
+    ``failure`` the planner's or controller's one-line error this tick, or None;
+    ``autopilot`` "ardupilot" | "px4" | "" and ``autopilot_params`` (name -> value, as
+    read from it) for the link-loss report; ``position`` (m) for the geofence.
+    """
+
+    mocap_age: float | None
+    pose: Pose | None = None
+    pose_valid: bool = True
+    link_ok: bool = True
+    battery: float | None = None
+    failure: str | None = None
+    armed: bool = False
+    airborne: bool = False
+    autopilot: str = ""
+    autopilot_params: Mapping[str, float] = field(default_factory=dict)
+    position: Vec | None = None
+
+
+@dataclass(frozen=True)
+class SafetyEvent:
+    """One thing to show on the prompt and write to the flight log."""
+
+    level: str  # "info" | "warning" | "error"
+    message: str
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the drone does this tick: ``action`` (one of ACTIONS), ``state`` (the
+    Telemetry.safety word), ``reason`` (one line, "" when all is well), the ``events``
+    new this tick, and for "stop-streaming" the autopilot's own ``failsafe``."""
+
+    action: str
+    state: str
+    reason: str = ""
+    events: tuple[SafetyEvent, ...] = ()
+    failsafe: str = ""
+
+
+@dataclass(frozen=True)
+class SupervisorState:
+    """The supervisor's memory of one drone (start with ``SupervisorState()``).
+
+    ``state``: "ok" | "no-mocap" (on the ground) | "hold" | "landing" | "link-lost";
+    ``reason`` why; ``last_good`` the clock time (s) of the latest good pose;
+    ``fresh_since`` since when the mocap has been good again while holding; the rest
+    detects frozen poses, times failures and remembers one-shot warnings.
+    """
+
+    state: str = "ok"
+    reason: str = ""
+    since: float = 0.0
+    last_good: float | None = None
+    fresh_since: float | None = None
+    last_bytes: tuple | None = None
+    last_pose_t: float | None = None
+    repeats: int = 0
+    repeat_since: float | None = None
+    failing_since: float | None = None
+    link_lost_at: float | None = None
+    battery_warned: bool = False
+
+
+_PX4_OBL_ACTIONS = {0: "Position", 1: "Altitude", 2: "Stabilized", 3: "Return", 4: "Land", 5: "Hold",
+                    6: "Terminate", 7: "Disarm"}
+
+
+def link_loss_failsafe(autopilot: str, params: Mapping[str, float] | None = None) -> str:
+    """What the autopilot does by itself once our setpoints stop (TECHNICAL_NOTES 7.2,
+    7.2a, 7.3, 7.3a), with its parameter values when known, else the documented defaults."""
+    p = dict(params or {})
+    if autopilot == "ardupilot":
+        guid = p.get("GUID_TIMEOUT", 3.0)
+        gcs = p.get("FS_GCS_TIMEOUT", 5.0)
+        return (f"ArduPilot GUIDED_NOGPS: {guid:g} s (GUID_TIMEOUT) after the last attitude target it "
+                "levels at its current yaw with zero climb rate (holds altitude, not position: drifts); "
+                f"after {gcs:g} s (FS_GCS_TIMEOUT) without our heartbeat its GCS failsafe acts if "
+                "FS_GCS_ENABLE is set")
+    if autopilot == "px4":
+        loss = p.get("COM_OF_LOSS_T", 1.0)
+        act = int(p.get("COM_OBL_RC_ACT", 0))
+        name = _PX4_OBL_ACTIONS.get(act, f"action {act}")
+        text = (f"PX4 OFFBOARD: {loss:g} s (COM_OF_LOSS_T) after the last setpoint the offboard-loss "
+                f"failsafe runs COM_OBL_RC_ACT {act} ({name})")
+        if act in (0, 1, 2):
+            text += ("; without manual control it falls back to NAV_RCL_ACT (default Return: climbs "
+                     "to ~10 m, returns, lands, disarms)")
+        return text
+    return "unknown autopilot: its own setpoint-loss failsafe decides what happens"
+
+
+def _pose_bytes(pose: Pose) -> tuple:
+    return tuple(float(v) for v in pose.position) + tuple(float(v) for v in pose.orientation)
+
+
+def _finite_pose(pose: Pose | None) -> bool:
+    return pose is not None and all(math.isfinite(v) for v in _pose_bytes(pose))
+
+
+def _watch_pose(s: SupervisorState, i: SupervisorInputs, cfg: SafetyConfig, t: float
+                ) -> tuple[SupervisorState, bool, str]:
+    """Update the frozen-pose counter and the time of the last good pose.
+
+    Returns (state, good, why not good). A new frame (a new pose time) with exactly the
+    previous frame's bytes is a repeat; frozen_frames in a row while airborne = frozen,
+    lost since the first repeat."""
+    pose = i.pose
+    if i.mocap_age is None:
+        return s, False, "no mocap of the drone"
+    if not i.pose_valid:
+        return s, False, "the tracker marks the drone's pose invalid"
+    if pose is not None and not _finite_pose(pose):
+        return replace(s, repeats=0, repeat_since=None, last_bytes=None), False, "the drone's pose is NaN"
+    if pose is not None and pose.t != s.last_pose_t:
+        b = _pose_bytes(pose)
+        if i.airborne and b == s.last_bytes:
+            s = replace(s, repeats=s.repeats + 1,
+                        repeat_since=s.repeat_since if s.repeats else t - i.mocap_age)
+        else:
+            s = replace(s, repeats=0, repeat_since=None)
+        s = replace(s, last_bytes=b, last_pose_t=pose.t)
+    if s.repeats + 1 >= cfg.frozen_frames and s.repeat_since is not None:
+        lg = s.repeat_since if s.last_good is None else min(s.last_good, s.repeat_since)
+        return replace(s, last_good=lg), False, f"the drone's pose is frozen ({s.repeats + 1} identical frames)"
+    good_t = t - i.mocap_age
+    return replace(s, last_good=good_t if s.last_good is None else max(s.last_good, good_t)), True, ""
+
+
+def _enter(s: SupervisorState, state: str, reason: str, t: float, events: list[SafetyEvent],
+           level: str, message: str) -> SupervisorState:
+    if s.state != state or s.reason != reason:
+        events.append(SafetyEvent(level, message))
+        s = replace(s, state=state, reason=reason, since=t)
+    return s
+
+
+def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
+              cfg: SafetyConfig = SafetyConfig(), arena: ArenaConfig | None = None
+              ) -> tuple[SupervisorState, Decision]:
+    """One tick of the safety supervisor for one drone at time ``t`` (s).
+
+    Priority: link lost, then latched landing, battery, geofence, mocap loss, planner or
+    controller failure. Events come once, on each change of state or reason."""
+    s, i = state, inputs
+    ev: list[SafetyEvent] = []
+    s, good, why = _watch_pose(s, i, cfg, t)
+    lost_for = math.inf if s.last_good is None else max(0.0, t - s.last_good)
+    if good and lost_for > cfg.mocap_hold_timeout:
+        why = f"the drone's mocap is {lost_for:.2f} s old"
+
+    if not i.airborne:
+        # on the ground: no hold or landing to fly, only what take-off needs
+        if not i.link_ok:
+            s = _enter(s, "link-lost", "link", t, ev, "error", "autopilot link lost (on the ground)")
+            return s, Decision("stop-streaming", s.state, "autopilot link lost", tuple(ev),
+                               link_loss_failsafe(i.autopilot, i.autopilot_params))
+        if s.state == "landing" and i.armed:
+            return s, Decision("land", "landing", s.reason, tuple(ev))  # down, not yet disarmed
+        if s.state in ("landing", "hold", "link-lost"):
+            ev.append(SafetyEvent("info", f"safety: on the ground, {s.state} cleared"))
+        s = replace(s, failing_since=None, link_lost_at=None, fresh_since=None)
+        fresh = good and lost_for <= cfg.takeoff_mocap_max_age
+        new = "ok" if fresh else "no-mocap"
+        if s.state != new:
+            if new == "no-mocap":
+                ev.append(SafetyEvent("warning", f"no fresh mocap of the drone ({why}): "
+                                      "take-off refused until it is back"))
+            s = replace(s, state=new, reason="", since=t)
+        return s, Decision("fly", s.state, "" if fresh else why, tuple(ev))
+
+    # link
+    if not i.link_ok:
+        failsafe = link_loss_failsafe(i.autopilot, i.autopilot_params)
+        if s.state != "link-lost":
+            s = replace(s, link_lost_at=t)
+        s = _enter(s, "link-lost", "link", t, ev, "error",
+                   f"autopilot link lost: streaming stopped; {failsafe}")
+        return s, Decision("stop-streaming", "link-lost", "autopilot link lost", tuple(ev), failsafe)
+    if s.link_lost_at is not None:
+        gone = t - s.link_lost_at
+        s = replace(s, link_lost_at=None)
+        s = _enter(s, "landing", "link-back", t, ev, "warning",
+                   f"autopilot link back after {gone:.1f} s while airborne: landing "
+                   "(its own failsafe may have changed mode)")
+
+    if s.state == "landing":
+        return s, Decision("land", "landing", s.reason, tuple(ev))
+
+    # battery
+    if i.battery is not None and math.isfinite(i.battery):
+        if i.battery <= cfg.low_battery:
+            s = _enter(s, "landing", "battery", t, ev, "error",
+                       f"battery {i.battery:.0%} at or below {cfg.low_battery:.0%}: landing")
+            return s, Decision("land", "landing", "low battery", tuple(ev))
+        if i.battery <= cfg.battery_warning and not s.battery_warned:
+            ev.append(SafetyEvent("warning", f"battery {i.battery:.0%}: lands by itself at {cfg.low_battery:.0%}"))
+            s = replace(s, battery_warned=True)
+
+    # geofence
+    if arena is not None and i.position is not None and all(math.isfinite(v) for v in i.position):
+        lo, hi = geofence_bounds(arena)
+        tol = cfg.geofence_tolerance
+        if not all(lo[k] - tol <= i.position[k] <= hi[k] + tol for k in range(3)):
+            x, y, z = i.position
+            s = _enter(s, "landing", "geofence", t, ev, "error",
+                       f"drone at ({x:.2f}, {y:.2f}, {z:.2f}) m is {tol:.2f} m past the geofence: landing")
+            return s, Decision("land", "landing", "outside the geofence", tuple(ev))
+
+    # mocap
+    if lost_for > cfg.mocap_land_timeout:
+        s = _enter(s, "landing", "mocap", t, ev, "error",
+                   f"drone mocap lost for {lost_for:.2f} s (> {cfg.mocap_land_timeout:g} s): landing")
+        return s, Decision("land", "landing", f"mocap lost: {why}", tuple(ev))
+    if lost_for > cfg.mocap_hold_timeout:
+        s = replace(s, fresh_since=None)
+        s = _enter(s, "hold", "mocap", t, ev, "warning",
+                   f"drone mocap lost ({why}): holding level, zero climb; "
+                   f"lands after {cfg.mocap_land_timeout:g} s")
+        return s, Decision("hold", "hold", f"mocap lost: {why}", tuple(ev))
+    if s.state == "hold" and s.reason == "mocap":
+        fresh_since = s.fresh_since if s.fresh_since is not None else t
+        s = replace(s, fresh_since=fresh_since)
+        if t - fresh_since < cfg.mocap_resume:
+            return s, Decision("hold", "hold", "mocap back, waiting for it to stay", tuple(ev))
+        ev.append(SafetyEvent("info", f"drone mocap back after {t - s.since:.2f} s of hold: flying on"))
+        s = replace(s, state="ok", reason="", since=t, fresh_since=None)
+
+    # planner / controller
+    if i.failure:
+        since = s.failing_since if s.failing_since is not None else t
+        s = replace(s, failing_since=since)
+        if t - since >= cfg.failure_land_timeout:
+            s = _enter(s, "landing", "failure", t, ev, "error",
+                       f"planner/controller failing for {t - since:.1f} s: landing ({i.failure})")
+            return s, Decision("land", "landing", i.failure, tuple(ev))
+        s = _enter(s, "hold", "failure", t, ev, "error",
+                   f"planner/controller failed: holding level, zero climb ({i.failure})")
+        return s, Decision("hold", "hold", i.failure, tuple(ev))
+    if s.failing_since is not None:
+        ev.append(SafetyEvent("info", f"planner/controller working again after {t - s.failing_since:.2f} s"))
+        s = replace(s, failing_since=None)
+
+    if s.state != "ok":
+        s = replace(s, state="ok", reason="", since=t)
+    return s, Decision("fly", "ok", "", tuple(ev))
+
+
+def may_take_off(state: SupervisorState, inputs: SupervisorInputs, t: float,
+                 cfg: SafetyConfig = SafetyConfig()) -> str | None:
+    """Why the drone may not take off now (one line), or None when it may: it needs the
+    link, fresh good mocap of itself (at most takeoff_mocap_max_age old), enough battery,
+    a working planner and no landing in progress."""
+    i = inputs
+    if not i.link_ok:
+        return "take-off refused: the autopilot link is down"
+    if state.state == "landing":
+        return f"take-off refused: landing in progress ({state.reason})"
+    if i.mocap_age is None:
+        return "take-off refused: no mocap of the drone (is its rigid body tracked and named?)"
+    if not i.pose_valid or (i.pose is not None and not _finite_pose(i.pose)):
+        return "take-off refused: the drone's mocap pose is invalid"
+    if i.mocap_age > cfg.takeoff_mocap_max_age:
+        return (f"take-off refused: the drone's mocap is {i.mocap_age:.2f} s old "
+                f"(needs at most {cfg.takeoff_mocap_max_age:g} s)")
+    if state.repeats + 1 >= cfg.frozen_frames:
+        return "take-off refused: the drone's mocap pose is frozen"
+    if i.battery is not None and i.battery < cfg.takeoff_min_battery:
+        return f"take-off refused: battery {i.battery:.0%} below {cfg.takeoff_min_battery:.0%}"
+    if i.failure:
+        return f"take-off refused: {i.failure}"
+    return None
