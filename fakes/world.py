@@ -35,13 +35,18 @@ from groundstation.config import ConfigError
 from groundstation.types import Pose
 
 NATNET_RATE_HZ = 100.0  # scene frames per scene second
+#: Scene seconds an autopilot takes to pass its pre-arm checks here. The real ArduCopter
+#: SITL needs ~40 s (GPS lock, EKF) and PX4 SIH ~10 s (sitl.toml ready_delay_s); a take
+#: starts with the drones already powered up, so the world skips most of that boot.
+BOOT_S = 2.0
 
 
 class World:
     """A scenario's actors and drones, live on sockets in the running loop."""
 
     def __init__(self, scenario: Scenario, speed: float = 1.0, seed: int = 0,
-                 natnet_rate_hz: float = NATNET_RATE_HZ, config_dir: str | None = None) -> None:
+                 natnet_rate_hz: float = NATNET_RATE_HZ, config_dir: str | None = None,
+                 boot_s: float = BOOT_S) -> None:
         if not speed > 0:
             raise ValueError(f"--speed must be positive, got {speed}")
         self.scenario = scenario
@@ -50,7 +55,8 @@ class World:
         for i, (name, d) in enumerate(scenario.drones.items()):
             self.sitls[name] = Sitl(autopilot=d.autopilot, port=0, speedup=self.speed, seed=seed + i, sysid=i + 1,
                                     overrides={"home": [d.home[0], d.home[1], 0.0],
-                                               "home_heading_deg": math.degrees(d.heading)},
+                                               "home_heading_deg": math.degrees(d.heading),
+                                               "ready_delay_s": boot_s},
                                     config_dir=config_dir)
         self._faults: dict[str, tuple[str, float, Pose | None]] = {}  # body -> (kind, until, frozen)
         sources: dict[str, Callable[..., Pose]] = {}

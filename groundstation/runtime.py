@@ -1,0 +1,919 @@
+"""The runtime: one asyncio loop, one fixed-rate task per drone, from mocap to setpoints.
+
+Each tick of a drone (default 50 Hz): the tracker's WorldState at ``t`` -> the safety
+supervisor -> the planner's CameraGoal (the transition in framing space, re-solved on the
+actors' live poses) -> the navigator's NavSetpoint -> the state estimator and the
+controller's AttitudeCommand -> the vehicle driver's setpoint stream. Then a Telemetry
+snapshot (groundstation/telemetry.py) for the prompt, the flight log, zenoh and the web UI.
+
+Everything in the tick is pure (planner, navigator, control, safety); this module owns the
+clock, the sockets and the tasks. Deadline misses and lateness are counted and shown.
+
+Time: one :class:`Clock` for the whole station. In ``fly`` it is the monotonic clock; in
+``sim --speed N`` it runs N scene seconds per wall second, the world process runs on the
+same rate, and the drivers (which keep wall time for their own timeouts) get setpoints N
+times as often in wall time, so the autopilot sees the configured rate in scene time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import gc
+import logging
+import math
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from groundstation import frames
+from groundstation.config import Config, ConfigError, load_config, load_raw, number
+from groundstation.control import make_controller
+from groundstation.control.estimator import StateEstimator
+from groundstation.control.models import ControlConfig, load_control_config
+from groundstation.director import DirectorError, direct
+from groundstation.flightlog import FlightLog, encode_command, encode_goal, encode_pose, encode_setpoint
+from groundstation.framing.camera import Camera, Orientation, in_frame, project
+from groundstation.framing.placement import PlacementError, eye_point
+from groundstation.psl import PSLError, parse
+from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
+from groundstation.types import AttitudeCommand, NavSetpoint, Pose, PoseFrame, ShotSpec, Vec3, WorldState
+from groundstation.world import Tracker, load_tracker_config
+
+log = logging.getLogger("groundstation.runtime")
+
+
+# --------------------------------------------------------------------------- time
+
+
+class Clock:
+    """The station's one time helper: ``now()`` in station seconds, ``speed`` station
+    seconds per wall second (1 in flight), sleeps in station seconds."""
+
+    def __init__(self, speed: float = 1.0) -> None:
+        if not speed > 0:
+            raise ValueError(f"speed must be positive, got {speed}")
+        self.speed = float(speed)
+        self._m0 = time.monotonic()
+
+    def now(self) -> float:
+        return (time.monotonic() - self._m0) * self.speed
+
+    def from_monotonic(self, t_mono: float) -> float:
+        """A monotonic stamp of an I/O edge (a NatNet receive time) in station seconds."""
+        return (t_mono - self._m0) * self.speed
+
+    def to_monotonic(self, t: float) -> float:
+        return self._m0 + t / self.speed
+
+    async def sleep(self, dt: float) -> None:
+        await asyncio.sleep(max(0.0, dt) / self.speed)
+
+    async def sleep_until(self, t: float) -> None:
+        await asyncio.sleep(max(0.0, self.to_monotonic(t) - time.monotonic()))
+
+
+# --------------------------------------------------------------------------- config
+
+
+@dataclass(frozen=True)
+class DroneConfig:
+    """One drone: its mocap ``body``, its ``camera`` (camera.toml) and autopilot ``vehicle`` URL."""
+
+    name: str
+    body: str
+    camera: str = ""
+    vehicle: str = ""
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """``config/station.toml`` (rates Hz, heights m)."""
+
+    rate_hz: float = 50.0
+    takeoff_height: float = 1.6
+    land_height: float = 0.15
+    arm_wait: float = 60.0
+    log_dir: str = "flightlogs"
+    telemetry_zenoh: bool = False
+    drones: tuple[DroneConfig, ...] = (DroneConfig("D1", "drone1", "fixed", "tcp:127.0.0.1:5760"),)
+    actors: tuple[str, ...] = ()
+
+
+def station_config_from_raw(raw: Mapping[str, Any], where: str = "station.toml") -> StationConfig:
+    st = dict(raw.get("station", {}))
+    known = {"rate_hz", "takeoff_height", "land_height", "arm_wait", "log_dir", "telemetry_zenoh"}
+    for key in st:
+        if key not in known:
+            raise ConfigError(f"{where}: station: unknown key {key!r} (known: {', '.join(sorted(known))})")
+    kw: dict[str, Any] = {}
+    for key in ("rate_hz", "takeoff_height", "land_height", "arm_wait"):
+        if key in st:
+            kw[key] = number(st[key], f"{where}: station.{key}", positive=True)
+    if "log_dir" in st:
+        kw["log_dir"] = str(st["log_dir"])
+    if "telemetry_zenoh" in st:
+        kw["telemetry_zenoh"] = bool(st["telemetry_zenoh"])
+    drones = []
+    for name, t in dict(raw.get("drones", {})).items():
+        if not isinstance(t, Mapping):
+            raise ConfigError(f"{where}: drones.{name}: expected a table")
+        bad = set(t) - {"body", "camera", "vehicle"}
+        if bad:
+            raise ConfigError(f"{where}: drones.{name}: unknown key {sorted(bad)[0]!r} (known: body, camera, vehicle)")
+        drones.append(DroneConfig(str(name), str(t.get("body", name)), str(t.get("camera", "")),
+                                  str(t.get("vehicle", ""))))
+    if drones:
+        kw["drones"] = tuple(drones)
+    names = dict(raw.get("actors", {})).get("names", [])
+    if not isinstance(names, list):
+        raise ConfigError(f"{where}: actors.names: expected a list of body names")
+    kw["actors"] = tuple(str(n) for n in names)
+    return StationConfig(**kw)
+
+
+def load_station_config(user_dir: str | Path | None = None) -> StationConfig:
+    return station_config_from_raw(load_raw(user_dir).get("station.toml", {}))
+
+
+# --------------------------------------------------------------------------- pure helpers
+
+
+def camera_pose(pose: Pose, camera: Camera, pitch: float | None = None) -> tuple[Vec3, Orientation]:
+    """Where a drone's camera is and looks: the body's position, its heading as yaw, the
+    mount's pitch (fixed) or ``pitch`` (gimbal), no roll (the mount levels the image)."""
+    p = camera.mount.clamp_pitch(0.0 if pitch is None else pitch)
+    return pose.position, Orientation(pose.heading, p, 0.0)
+
+
+def framing_of(camera: Camera, position: Vec3, orientation: Orientation, subjects: Mapping[str, Pose],
+               targets: Mapping[str, tuple[float, float]]) -> tuple[float | None, bool | None, dict]:
+    """RMS screen error (normalized units) of the subjects from their targets through the
+    drone's real camera, whether all are in frame, and where each is on screen."""
+    if not targets:
+        return None, None, {}
+    err2, inside, screen = 0.0, True, {}
+    for name, (tx, ty) in targets.items():
+        pose = subjects.get(name)
+        if pose is None:
+            return None, False, screen
+        sx, sy, depth = project(camera, position, orientation, eye_point(pose))
+        inside = inside and in_frame((sx, sy), depth)
+        if depth <= 0 or not math.isfinite(sx) or not math.isfinite(sy):
+            return 2.0, False, screen
+        screen[name] = (sx, sy)
+        err2 += (sx - tx) ** 2 + (sy - ty) ** 2
+    return math.sqrt(err2 / len(targets)), inside, screen
+
+
+def hover_setpoint(t: float, position: Vec3, course: float) -> NavSetpoint:
+    """Stay at ``position`` (m) facing ``course`` (rad)."""
+    return NavSetpoint(t, position, (0.0, 0.0, 0.0), course)
+
+
+# --------------------------------------------------------------------------- drones
+
+
+@dataclass
+class Stats:
+    ticks: int = 0
+    deadline_misses: int = 0
+    late_max: float = 0.0
+    lateness: list = field(default_factory=list)  # s, station time, last 10 000 ticks
+
+
+class DroneLoop:
+    """One drone: its vehicle, its shot, its estimator and controller, its tick."""
+
+    def __init__(self, station: "Runtime", cfg: DroneConfig, vehicle: Any, camera: Camera) -> None:
+        self.station = station
+        self.cfg = cfg
+        self.name = cfg.name
+        self.vehicle = vehicle
+        self.camera = camera
+        self.camera_name = cfg.camera
+        ccfg = station.control_config
+        if getattr(vehicle, "dialect", None) is not None and vehicle.dialect.name == "px4":
+            ccfg = replace(ccfg, thrust_mode=True)  # OFFBOARD attitude takes thrust, not climb rate
+        self.control_config = replace(ccfg, dt=1.0 / station.cfg.rate_hz)
+        self.controller = make_controller(self.control_config)
+        self.estimator: StateEstimator | None = None
+        self.stream: Any = None
+        self.phase = "ground"  # ground | flying | landing
+        self.sentence = ""
+        self.spec: ShotSpec | None = None
+        self.transition: Any = None
+        self.nav_state: Any = None
+        self.hold_at: NavSetpoint | None = None
+        self.last_command: AttitudeCommand | None = None
+        self.last_setpoint: NavSetpoint | None = None
+        self.last_goal: Any = None
+        self.progress: float | None = None
+        self.yaw_target: float | None = None
+        self.safety_state: Any = None
+        self.safety_label = "ok"
+        self.recording = False
+        self.warnings: tuple[str, ...] = ()
+        self.stats = Stats()
+        self.telemetry: Telemetry | None = None
+        self.stream_fault: str | None = None
+        self.hint: Any = None
+        self.failure: str | None = None
+
+    # -- commands -----------------------------------------------------------------
+
+    def drone_pose(self, world: WorldState) -> Pose | None:
+        pose = world.bodies.get(self.cfg.body)
+        if pose is None or self.cfg.body in world.stale:
+            return None
+        return pose
+
+    async def takeoff(self, height: float) -> str:
+        st = self.station
+        t = st.clock.now()
+        world = st.world(t)
+        pose = self.drone_pose(world)
+        if pose is None:
+            raise RuntimeError(f"{self.name}: no fresh mocap of body {self.cfg.body!r}: refusing to take off")
+        if self.phase == "flying":
+            target = (pose.position[0], pose.position[1], height)
+            self.hold_at = hover_setpoint(t, target, pose.heading)
+            return f"{self.name}: climbing to {height:.2f} m"
+        v = self.vehicle
+        self.estimator = StateEstimator(self.control_config, pose)
+        self.yaw_target = pose.heading
+        self.hold_at = hover_setpoint(t, (pose.position[0], pose.position[1], height), pose.heading)
+        self.spec, self.transition, self.sentence = None, None, ""
+        px4 = v.dialect.name == "px4"
+        if not px4:
+            await v.set_mode("GUIDED_NOGPS")
+            await self._arm()
+        self.stream_fault = None
+        self.stream = v.attitude_stream(st.cfg.rate_hz * st.clock.speed, slack=st.stream_slack,
+                                        on_stop=self._on_stream_stop)
+        await self.stream.__aenter__()
+        self.phase = "flying"
+        if px4:
+            await v.set_mode("OFFBOARD")
+            await self._arm()
+        return f"{self.name}: taking off to {height:.2f} m"
+
+    async def _arm(self) -> None:
+        """Arm; while the autopilot's pre-arm checks still fail (it is booting: GPS lock,
+        EKF), say so once and retry every second for up to ``arm_wait`` station seconds."""
+        from drivers.errors import CommandError
+        st = self.station
+        end = st.clock.now() + st.cfg.arm_wait
+        said = False
+        while True:
+            try:
+                await self.vehicle.arm()
+                return
+            except CommandError as exc:
+                text = str(exc)
+                if "PreArm" not in text and "pre-arm" not in text.lower() or st.clock.now() > end:
+                    raise
+                if not said:
+                    st.event(self.name, "info", f"waiting for the autopilot's pre-arm checks: {text}")
+                    said = True
+                await st.clock.sleep(1.0)
+
+    def _on_stream_stop(self, reason: str) -> None:
+        if self.phase == "flying":
+            self.stream_fault = reason
+            self.station.event(self.name, "warning", f"setpoint stream stopped: {reason}")
+
+    async def close_stream(self) -> None:
+        s, self.stream = self.stream, None
+        if s is not None:
+            try:
+                await s.__aexit__(None, None, None)
+            except Exception as exc:  # noqa: BLE001
+                self.station.event(self.name, "warning", f"closing the stream: {exc}")
+
+    async def land(self) -> str:
+        self.phase = "landing"
+        await self.close_stream()
+        await self.vehicle.land()
+        self.spec, self.transition = None, None
+        return f"{self.name}: landing"
+
+    def hold(self, t: float, world: WorldState) -> str:
+        est = self.estimator.state() if self.estimator is not None else None
+        pose = self.drone_pose(world)
+        where = est.position if est is not None else (pose.position if pose else None)
+        if where is None:
+            raise RuntimeError(f"{self.name}: position unknown")
+        course = est.course if est is not None else pose.heading  # type: ignore[union-attr]
+        self.hold_at = hover_setpoint(t, where, course)
+        self.spec, self.transition, self.sentence = None, None, ""
+        return f"{self.name}: holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
+
+    def direct(self, sentence: str, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
+        """Parse and direct ``sentence``; start its transition. Raises on a bad sentence
+        (and then nothing changes: the current shot keeps flying)."""
+        st = self.station
+        shot = parse(sentence)
+        spec = direct(shot, st.config.framing, list(st.actor_names(world)))
+        pose = self.drone_pose(world)
+        if pose is None:
+            raise RuntimeError(f"{self.name}: no fresh mocap of the drone")
+        missing = [s.name for s in spec.subjects if s.name not in world.bodies or s.name in world.stale]
+        if missing:
+            raise RuntimeError(f"{self.name}: no fresh mocap of {', '.join(missing)}")
+        from groundstation.planner import plan_transition
+        tr = plan_transition(spec, world, pose, self.camera, t, st.planner_config, st.config.arena,
+                             mode=st.interpolation)
+        self.spec, self.transition, self.sentence = spec, tr, sentence
+        self.hold_at = None
+        self.warnings = tuple(spec.warnings)
+        return f"{self.name}: {sentence}", tuple(spec.warnings)
+
+    # -- the tick -----------------------------------------------------------------
+
+    def tick(self, t: float, world: WorldState) -> None:
+        """One control period at station time ``t`` (s): supervise, plan, navigate, control, send."""
+        st = self.station
+        pose = self.drone_pose(world)
+        status = self.vehicle.status
+        decision = st.supervise(self, t, world, pose, status)
+        command = setpoint = goal = None
+        if self.phase == "flying" and self.stream is not None and self.stream_fault is None:
+            if decision == "stop-streaming":
+                asyncio.get_running_loop().create_task(self.close_stream())
+            elif decision == "land":
+                asyncio.get_running_loop().create_task(self._safe_land())
+            else:
+                if self.estimator is None and pose is not None:
+                    self.estimator = StateEstimator(self.control_config, pose)
+                if decision == "fly" and self.estimator is not None:
+                    try:
+                        setpoint, accel, goal = self._navigate(t, world)
+                        est = self.estimator.step(t, self.last_command, pose)
+                        command = self.controller.command(t, est, setpoint, accel)
+                        self.failure = None
+                    except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
+                        self.failure = f"{type(exc).__name__}: {exc}"
+                        command = setpoint = goal = None
+                if command is None:  # hold: level, zero climb (never a repeated stale setpoint)
+                    command = AttitudeCommand(t, 0.0, 0.0, 0.0, 0.0, self._hover_thrust())
+                    if self.estimator is not None:
+                        self.estimator.step(t, command, pose)
+                command = self._with_yaw(command)
+                try:
+                    self.stream.send(self._wall_stamped(command))
+                except Exception as exc:  # noqa: BLE001 - StreamStopped: the driver holds
+                    if self.stream_fault is None:
+                        self.stream_fault = str(exc)
+                    command = None
+                self.last_command = command
+                if setpoint is not None:
+                    self.last_setpoint = setpoint
+                if goal is not None:
+                    self.last_goal = goal
+        elif self.phase == "landing" and not status.armed:
+            self.phase = "ground"
+            self.estimator, self.nav_state, self.last_command = None, None, None
+            st.event(self.name, "info", "landed and disarmed")
+        self._publish(t, world, pose, status, setpoint, goal, command)
+
+    def _hover_thrust(self) -> float | None:
+        if not self.control_config.thrust_mode:
+            return None
+        loop = getattr(self.controller, "thrust_loop", None)
+        return loop.hover.value if loop is not None else self.control_config.hover_thrust
+
+    async def _safe_land(self) -> None:
+        if self.phase != "flying":
+            return
+        try:
+            await self.land()
+        except Exception as exc:  # noqa: BLE001
+            self.station.event(self.name, "error", f"land failed: {exc}")
+
+    def _with_yaw(self, cmd: AttitudeCommand) -> AttitudeCommand:
+        """Integrate the yaw target here, in station time (the driver's clock is wall time)."""
+        dt = self.control_config.dt
+        if self.yaw_target is None:
+            self.yaw_target = self.vehicle.yaw or 0.0
+        self.yaw_target = frames.wrap_pi(self.yaw_target + cmd.yaw_rate * dt)
+        return replace(cmd, yaw=self.yaw_target)
+
+    def _wall_stamped(self, cmd: AttitudeCommand) -> AttitudeCommand:
+        """The driver checks staleness on its own (wall, monotonic) clock."""
+        return replace(cmd, t=self.vehicle.transport.clock())
+
+    def _navigate(self, t: float, world: WorldState) -> tuple[NavSetpoint, Vec3, Any]:
+        st = self.station
+        if self.transition is None:
+            sp = self.hold_at or hover_setpoint(t, self.estimator.state().position, self.estimator.state().course)
+            self.progress = None
+            return replace(sp, t=t), (0.0, 0.0, 0.0), None
+        from groundstation.navigator import initial_state, navigate
+        from groundstation.planner import goal_at
+        out = goal_at(self.transition, world, t, self.camera, st.planner_config, st.config.arena, hint=self.hint)
+        self.hint = getattr(out, "placement", None)
+        self.progress = out.progress
+        if out.warnings:
+            self.warnings = tuple(out.warnings)
+        if self.nav_state is None:
+            est = self.estimator.state()
+            self.nav_state = initial_state(est.position, est.velocity, t)
+        nav = navigate(self.nav_state, out.goal, world, t, st.navigator_config, st.config.arena, st.actor_radius)
+        self.nav_state = nav.state
+        return nav.setpoint, nav.accel, out.goal
+
+    def _publish(self, t: float, world: WorldState, pose: Pose | None, status: Any, setpoint: NavSetpoint | None,
+                 goal: Any, command: AttitudeCommand | None) -> None:
+        st = self.station
+        err, inside, screen, targets = None, None, {}, {}
+        if self.spec is not None and pose is not None:
+            targets = {s.name: tuple(s.screen) for s in self.spec.subjects}
+            position, orientation = camera_pose(pose, self.camera, goal.camera_pitch if goal is not None else None)
+            err, inside, screen = framing_of(self.camera, position, orientation, world.bodies, targets)
+        sp = self.last_setpoint
+        dist = math.dist(pose.position, sp.position) if (pose is not None and sp is not None) else None
+        yaw = pitch = roll = None
+        if status.attitude is not None:
+            roll, pitch, yaw = _euler_enu(status.attitude)
+        lateness = self.stats.lateness[-1] if self.stats.lateness else 0.0
+        tel = Telemetry(
+            t=t, drone=self.name, mode=status.mode, armed=status.armed, link_ok=status.link_ok,
+            mocap_ok=pose is not None, battery=status.battery,
+            position=pose.position if pose else None, velocity=world.velocities.get(self.cfg.body),
+            yaw=yaw, pitch=pitch, roll=roll, setpoint=sp.position if sp else None,
+            goal=goal.position if goal is not None else None, distance_to_setpoint=dist,
+            framing_error=err, in_frame=inside, screen=screen, target_screen=targets, shot=self.sentence,
+            shot_progress=self.progress, safety=self.safety_label, deadline_misses=self.stats.deadline_misses,
+            jitter_ms=lateness * 1000.0, camera=self.camera_name, recording=self.recording,
+            warnings=self.warnings)
+        self.telemetry = tel
+        st.on_tick(self, tel, world, pose, setpoint, goal, command)
+
+
+def _euler_enu(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """Roll, pitch (nose up +), yaw (CCW from +x) of q_ENU<-FLU, rad."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, -pitch, yaw
+
+
+# --------------------------------------------------------------------------- the station
+
+
+class Runtime:
+    """The ground station: drones, mocap, the tick tasks, commands, telemetry, the log.
+
+    Implements :class:`groundstation.telemetry.Station` for the prompt, zenoh and the UI."""
+
+    def __init__(self, cfg: StationConfig, config: Config, clock: Clock, *, config_dir: str | None = None,
+                 log_path: str | Path | None = None, interpolation: str = "framing",
+                 stream_slack: float = 4.0, meta: Mapping[str, Any] | None = None) -> None:
+        from groundstation.navigator import load_navigator_config
+        from groundstation.planner import load_planner_config
+        from groundstation.safety import SafetyConfig, load_safety_config
+        self.cfg = cfg
+        self.config = config
+        self.clock = clock
+        self.config_dir = config_dir
+        self.control_config: ControlConfig = load_control_config(config_dir)
+        self.planner_config = load_planner_config(config_dir)
+        self.navigator_config = load_navigator_config(config_dir)
+        self.safety_config: SafetyConfig = load_safety_config(config_dir)
+        self.actor_radius = config.arena.actor_radius
+        self.interpolation = interpolation
+        self.stream_slack = stream_slack
+        self.tracker = Tracker(load_tracker_config(config_dir))
+        self.drone_loops: dict[str, DroneLoop] = {}
+        self._selected = ""
+        self.events: list[tuple[float, str | None, str, str]] = []
+        self.listeners: list[Callable[[Telemetry], None]] = []
+        self.event_listeners: list[Callable[[float, str | None, str, str], None]] = []
+        self.flightlog = FlightLog(log_path, meta or {}, t=clock.now()) if log_path else None
+        self.tasks: list[asyncio.Task] = []
+        self.mocap_frames = 0
+        self.vehicle_pose: set[str] = set()  # drones whose pose comes from their autopilot
+        self._stopping = False
+
+    # -- Station ------------------------------------------------------------------
+
+    @property
+    def drones(self) -> Sequence[str]:
+        return list(self.drone_loops)
+
+    @property
+    def actors(self) -> Sequence[str]:
+        return list(self.actor_names(self.world(self.clock.now())))
+
+    @property
+    def selected(self) -> str:
+        return self._selected
+
+    def telemetry(self, drone: str) -> Telemetry | None:
+        loop = self.drone_loops.get(drone)
+        return loop.telemetry if loop else None
+
+    def actor_names(self, world: WorldState) -> list[str]:
+        if self.cfg.actors:
+            return list(self.cfg.actors)
+        bodies = {d.cfg.body for d in self.drone_loops.values()}
+        return sorted(n for n in world.bodies if n not in bodies)
+
+    def scene(self) -> Scene:
+        t = self.clock.now()
+        world = self.world(t)
+        actors = {n: eye_point(world.bodies[n]) for n in self.actor_names(world) if n in world.bodies}
+        heads = {n: world.bodies[n].heading for n in actors}
+        cams, paths = [], {}
+        for d in self.drone_loops.values():
+            pose = world.bodies.get(d.cfg.body)
+            if pose is None:
+                continue
+            pitch = d.last_goal.camera_pitch if d.last_goal is not None else None
+            position, o = camera_pose(pose, d.camera, pitch)
+            cams.append(CameraView(d.name, position, o.yaw, o.pitch, 0.0, d.camera.hfov, d.camera.aspect,
+                                   "fixed" if d.camera.mount.is_fixed else "gimbal"))
+            path = getattr(d.transition, "path_preview", None)
+            if callable(path):
+                try:
+                    paths[d.name] = path(world, d.camera, self.planner_config, self.config.arena)
+                except Exception:  # noqa: BLE001 - a preview is only a drawing
+                    pass
+        a = self.config.arena
+        return Scene(t, tuple(a.size), tuple(getattr(self.navigator_config, "obstacles", ()) or ()),
+                     actors, heads, self.actor_radius, tuple(cams), paths)
+
+    async def execute(self, line: str, drone: str | None = None) -> Reply:
+        """One operator line: a control word or a PSL sentence (see groundstation/operator.py)."""
+        from groundstation.operator import OperatorError, parse_line
+        text = line.strip()
+        target = drone or self._selected
+        try:
+            cmd = parse_line(text, list(self.drone_loops), target)
+        except OperatorError as exc:
+            return self._reply(False, str(exc), target, text)
+        try:
+            message, warnings = await self._run_command(cmd)
+        except (PSLError, DirectorError, PlacementError, ConfigError) as exc:
+            return self._reply(False, str(exc), getattr(cmd, "drone", target), text)
+        except Exception as exc:  # noqa: BLE001 - a refused command is a reply, never a crash
+            return self._reply(False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, RuntimeError)
+                               else str(exc), getattr(cmd, "drone", target), text)
+        return self._reply(True, message, getattr(cmd, "drone", target), text, warnings)
+
+    def _reply(self, ok: bool, message: str, drone: str, line: str, warnings: Sequence[str] = ()) -> Reply:
+        r = Reply(ok, message, drone, line, tuple(warnings))
+        t = self.clock.now()
+        if self.flightlog is not None:
+            self.flightlog.append({"kind": "operator", "t": t, "drone": drone, "line": line, "ok": ok,
+                                   "reply": message, "warnings": list(warnings)})
+        if not ok:
+            self.event(drone, "warning", f"refused: {line!r}: {message}", log_it=False)
+        return r
+
+    async def _run_command(self, cmd: Any) -> tuple[str, tuple[str, ...]]:
+        from groundstation.operator import Control, Psl
+        t = self.clock.now()
+        world = self.world(t)
+        if isinstance(cmd, Psl):
+            d = self.drone_loops[cmd.drone]
+            if d.phase != "flying":
+                raise RuntimeError(f"{d.name}: not flying: take off first")
+            return d.direct(cmd.sentence, t, world)
+        assert isinstance(cmd, Control)
+        name, args = cmd.name, cmd.args
+        if name == "drone":
+            self._selected = args[0]
+            return f"selected {args[0]}", ()
+        if name in ("status", "help", "wait", "script"):
+            return self._describe(cmd), ()
+        d = self.drone_loops[cmd.drone]
+        if name == "arm":
+            await d.vehicle.set_mode("GUIDED_NOGPS" if d.vehicle.dialect.name == "ardupilot" else "POSCTL")
+            await d.vehicle.arm()
+            return f"{d.name}: armed", ()
+        if name == "disarm":
+            if d.phase == "flying":
+                raise RuntimeError(f"{d.name}: flying: land first (or kill)")
+            await d.vehicle.disarm()
+            return f"{d.name}: disarmed", ()
+        if name == "takeoff":
+            from groundstation.safety import SupervisorState, may_take_off
+            if d.phase != "flying":
+                reason = may_take_off(d.safety_state or SupervisorState(),
+                                      self.safety_inputs(d, t, world, d.vehicle.status), t, self.safety_config)
+                if reason:
+                    raise RuntimeError(f"{d.name}: {reason}")
+            height = float(args[0]) if args else self.cfg.takeoff_height
+            return await d.takeoff(height), ()
+        if name == "land":
+            return await d.land(), ()
+        if name == "hold":
+            return d.hold(t, world), ()
+        if name == "camera":
+            d.camera = self.config.camera(args[0])
+            d.camera_name = args[0]
+            return f"{d.name}: camera {args[0]}", ()
+        if name == "record":
+            if args[0] == "start":
+                await d.vehicle.start_recording()
+                d.recording = True
+            else:
+                await d.vehicle.stop_recording()
+                d.recording = False
+            self.event(d.name, "info", f"record {args[0]}")
+            return f"{d.name}: recording {'started' if d.recording else 'stopped'}", ()
+        if name == "kill":
+            await d.close_stream()
+            await d.vehicle.disarm(force=True)
+            d.phase = "ground"
+            self.event(d.name, "error", "KILLED: motors stopped by the operator")
+            return f"{d.name}: motors stopped", ()
+        raise RuntimeError(f"{name}: not a runtime command")
+
+    def _describe(self, cmd: Any) -> str:
+        tel = self.telemetry(cmd.drone) if getattr(cmd, "drone", None) else None
+        if cmd.name == "status" and tel is not None:
+            pos = "?" if tel.position is None else "({:.2f}, {:.2f}, {:.2f})".format(*tel.position)
+            fe = "-" if tel.framing_error is None else f"{tel.framing_error:.3f}"
+            return (f"{tel.drone}: {tel.mode} {'armed' if tel.armed else 'disarmed'} at {pos}, "
+                    f"framing error {fe}, safety {tel.safety}, shot {tel.shot or '-'}")
+        return cmd.name
+
+    # -- safety -------------------------------------------------------------------
+
+    def safety_inputs(self, d: DroneLoop, t: float, world: WorldState, status: Any) -> Any:
+        from groundstation.safety import SupervisorInputs
+        raw = world.bodies.get(d.cfg.body)
+        return SupervisorInputs(
+            mocap_age=(t - raw.t) if raw is not None else None, pose=raw,
+            link_ok=bool(status.link_ok), battery=status.battery, failure=d.failure,
+            armed=bool(status.armed), airborne=d.phase == "flying",
+            autopilot=getattr(getattr(d.vehicle, "dialect", None), "name", ""),
+            autopilot_params={k: v[0] for k, v in getattr(d.vehicle, "params", {}).items()},
+            position=raw.position if raw is not None else None)
+
+    def supervise(self, d: DroneLoop, t: float, world: WorldState, pose: Pose | None, status: Any) -> str:
+        """The supervisor's decision for this tick: "fly" | "hold" | "land" | "stop-streaming"."""
+        from groundstation.safety import SupervisorState, supervise
+        if d.safety_state is None:
+            d.safety_state = SupervisorState()
+        d.safety_state, decision = supervise(d.safety_state, self.safety_inputs(d, t, world, status), t,
+                                             self.safety_config, self.config.arena)
+        for ev in decision.events:
+            self.event(d.name, ev.level, ev.message)
+        d.safety_label = decision.state
+        return decision.action
+
+    # -- events, telemetry, log -----------------------------------------------------
+
+    def event(self, drone: str | None, level: str, message: str, log_it: bool = True) -> None:
+        t = self.clock.now()
+        self.events.append((t, drone, level, message))
+        del self.events[:-500]
+        if self.flightlog is not None and log_it:
+            self.flightlog.event(t, drone, level, message)
+        for fn in self.event_listeners:
+            fn(t, drone, level, message)
+        getattr(log, {"error": "error", "warning": "warning"}.get(level, "info"))("%s: %s", drone or "station", message)
+
+    def on_tick(self, d: DroneLoop, tel: Telemetry, world: WorldState, pose: Pose | None,
+                setpoint: NavSetpoint | None, goal: Any, command: AttitudeCommand | None) -> None:
+        if self.flightlog is not None:
+            actors = {n: list(eye_point(world.bodies[n])) for n in self.actor_names(world) if n in world.bodies}
+            self.flightlog.append({
+                "kind": "tick", "t": tel.t, "drone": d.name, "phase": d.phase, "pose": encode_pose(pose),
+                "actors": actors, "setpoint": encode_setpoint(setpoint), "goal": encode_goal(goal),
+                "command": encode_command(command), "framing_error": tel.framing_error, "in_frame": tel.in_frame,
+                "screen": {k: list(v) for k, v in tel.screen.items()}, "safety": tel.safety, "mode": tel.mode,
+                "armed": tel.armed, "battery": tel.battery, "shot": tel.shot, "progress": tel.shot_progress,
+                "lateness": d.stats.lateness[-1] if d.stats.lateness else 0.0})
+        for fn in self.listeners:
+            fn(tel)
+
+    # -- mocap --------------------------------------------------------------------
+
+    def world(self, t: float) -> WorldState:
+        return self.tracker.state(t)
+
+    def feed(self, frame: PoseFrame) -> None:
+        """A mocap frame whose ``t`` is already station time."""
+        self.tracker.update(frame)
+        self.mocap_frames += 1
+
+    async def run_mocap(self, url: str) -> None:
+        """Read ``natnet://HOST[:PORT]``, ``zenoh`` or ``replay:FILE`` into the tracker."""
+        if url.startswith("natnet://"):
+            from mocap.natnet import NatNetClient
+            host, _, port = url[len("natnet://"):].partition(":")
+            async with NatNetClient(host or "127.0.0.1", int(port) if port else 1510, timeout_s=5.0) as client:
+                async for frame in client.frames():
+                    self.feed(PoseFrame(self.clock.from_monotonic(frame.t), frame.bodies))
+        elif url == "zenoh" or url.startswith("zenoh:"):
+            from mocap.zenoh import PoseSubscriber, load_zenoh_config, open_session
+            session = open_session(load_zenoh_config(self.config_dir))
+            try:
+                async with PoseSubscriber(session) as sub:
+                    async for frame in sub.frames():
+                        self.feed(PoseFrame(self.clock.from_monotonic(frame.t), frame.bodies))
+            finally:
+                session.close()
+        elif url.startswith("replay:"):
+            from mocap.recording import read_recording
+            rec = read_recording(url[len("replay:"):])
+            t0 = self.clock.now()
+            first = None
+            for frame in rec.frames:
+                first = frame.t if first is None else first
+                await self.clock.sleep_until(t0 + frame.t - first)
+                bodies = {n: replace(p, t=t0 + p.t - first) for n, p in frame.bodies.items()}
+                self.feed(PoseFrame(t0 + frame.t - first, bodies))
+        else:
+            raise ConfigError(f"--mocap {url!r}: expected natnet://HOST[:PORT], zenoh or replay:FILE")
+
+    async def run_vehicle_poses(self, d: DroneLoop) -> None:
+        """``--drone-pose vehicle``: the drone's pose from its autopilot's own estimate."""
+        period = 1.0 / self.cfg.rate_hz
+        last = None
+        while not self._stopping:
+            tel = d.vehicle.tel
+            if tel.position_ned is not None and tel.attitude_t is not None and tel.attitude_t != last:
+                last = tel.attitude_t
+                t = self.clock.from_monotonic(tel.attitude_t)
+                self.tracker.add(d.cfg.body, Pose(t, frames.ned_to_enu(tel.position_ned), tel.attitude))
+            await self.clock.sleep(period / 2)
+
+    # -- the loop -----------------------------------------------------------------
+
+    def add_drone(self, cfg: DroneConfig, vehicle: Any) -> DroneLoop:
+        d = DroneLoop(self, cfg, vehicle, self.config.camera(cfg.camera or None))
+        self.drone_loops[cfg.name] = d
+        if not self._selected:
+            self._selected = cfg.name
+        return d
+
+    async def run_drone(self, d: DroneLoop) -> None:
+        """The fixed-rate task: tick at k * T on the station clock; a late tick is counted
+        and the schedule skips ahead (never a burst of stale ticks)."""
+        period = 1.0 / self.cfg.rate_hz
+        next_t = math.ceil(self.clock.now() / period) * period
+        while not self._stopping:
+            await self.clock.sleep_until(next_t)
+            now = self.clock.now()
+            late = now - next_t
+            s = d.stats
+            s.ticks += 1
+            s.lateness.append(late)
+            del s.lateness[:-10000]
+            s.late_max = max(s.late_max, late)
+            if late > period:
+                s.deadline_misses += 1
+                missed = int(late // period)
+                next_t += missed * period
+            try:
+                d.tick(next_t, self.world(next_t))
+            except Exception as exc:  # noqa: BLE001 - a failing tick holds, it never kills the loop
+                self.event(d.name, "error", f"tick failed: {type(exc).__name__}: {exc}")
+                log.exception("tick failed")
+            next_t += period
+
+    async def start(self) -> None:
+        gc.freeze()  # the loop's objects are long-lived; keep GC pauses out of the ticks
+        for d in self.drone_loops.values():
+            self.tasks.append(asyncio.get_running_loop().create_task(self.run_drone(d), name=f"tick-{d.name}"))
+            if d.name in self.vehicle_pose:
+                self.tasks.append(asyncio.get_running_loop().create_task(self.run_vehicle_poses(d)))
+
+    async def stop(self) -> None:
+        self._stopping = True
+        for d in self.drone_loops.values():
+            if d.phase == "flying":
+                self.event(d.name, "warning", "station stopping while flying: landing")
+                try:
+                    await asyncio.wait_for(d.land(), 5.0)
+                except Exception as exc:  # noqa: BLE001
+                    self.event(d.name, "error", f"land at stop failed: {exc}")
+            await d.close_stream()
+        for task in self.tasks:
+            task.cancel()
+        await asyncio.gather(*self.tasks, return_exceptions=True)
+        self.tasks.clear()
+        for d in self.drone_loops.values():
+            try:
+                await d.vehicle.close()
+            except Exception:  # noqa: BLE001
+                pass
+        if self.flightlog is not None:
+            self.flightlog.close()
+
+
+# --------------------------------------------------------------------------- fly
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--vehicle", action="append", default=[], metavar="[NAME=]URL",
+                        help="an autopilot: tcp:HOST:PORT, udp:HOST:PORT (udpin), serial:/dev/ttyX; repeat per drone "
+                             "(in station.toml order, or NAME=URL)")
+    parser.add_argument("--mocap", default="natnet://127.0.0.1", help="natnet://HOST[:PORT] | zenoh | replay:FILE")
+    parser.add_argument("--drone-pose", choices=("mocap", "vehicle"), default="mocap",
+                        help="where each drone's own pose comes from (vehicle: LOCAL_POSITION_NED + ATTITUDE)")
+    parser.add_argument("--config", default=None, metavar="DIR", help="a folder of TOML files over the defaults")
+    parser.add_argument("--log", default=None, metavar="FILE", help="flight log (default: log_dir/fly-<time>.gslog)")
+    parser.add_argument("--script", default=None, metavar="FILE", help="run this script, then stay at the prompt")
+    try:
+        from groundstation.ui import add_ui_arguments
+        add_ui_arguments(parser)
+    except ImportError:  # pragma: no cover - the UI is optional
+        pass
+
+
+def vehicle_urls(cfg: StationConfig, given: Sequence[str]) -> dict[str, str]:
+    """Drone name -> URL from ``--vehicle`` (``NAME=URL`` or in order) over station.toml."""
+    urls = {d.name: d.vehicle for d in cfg.drones}
+    order = [d.name for d in cfg.drones]
+    i = 0
+    for g in given:
+        name, eq, url = g.partition("=")
+        if eq and ":" not in name:
+            if name not in urls:
+                raise ConfigError(f"--vehicle {g!r}: no drone {name!r} in station.toml (known: {', '.join(order)})")
+            urls[name] = url
+        else:
+            if i >= len(order):
+                raise ConfigError(f"--vehicle {g!r}: more vehicles than drones in station.toml ({len(order)})")
+            urls[order[i]] = g
+            i += 1
+    missing = [n for n, u in urls.items() if not u]
+    if missing:
+        raise ConfigError(f"no vehicle URL for {', '.join(missing)}: give --vehicle or station.toml drones.NAME.vehicle")
+    return urls
+
+
+async def connect_station(cfg: StationConfig, config: Config, clock: Clock, urls: Mapping[str, str], *,
+                          config_dir: str | None, log_path: Path | None, meta: Mapping[str, Any],
+                          stream_slack: float = 4.0, interpolation: str = "framing") -> Runtime:
+    from drivers.vehicle import Vehicle
+    rt = Runtime(cfg, config, clock, config_dir=config_dir, log_path=log_path, meta=meta,
+                 stream_slack=stream_slack, interpolation=interpolation)
+    for d in cfg.drones:
+        if d.name not in urls:
+            continue
+        vehicle = await Vehicle.connect(urls[d.name], config_dir=config_dir, timeout=10.0)
+        rt.add_drone(d, vehicle)
+        rt.event(d.name, "info", f"connected to {vehicle.dialect.name} system {vehicle.sysid} on {urls[d.name]}")
+    return rt
+
+
+def default_log_path(cfg: StationConfig, kind: str) -> Path:
+    return Path(cfg.log_dir) / f"{kind}-{time.strftime('%Y%m%d-%H%M%S')}.gslog"
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        cfg = load_station_config(args.config)
+        config = load_config(args.config)
+        urls = vehicle_urls(cfg, args.vehicle)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    log_path = Path(args.log) if args.log else default_log_path(cfg, "fly")
+
+    async def main() -> int:
+        from groundstation.operator import parse_script, run_prompt, run_script
+        clock = Clock(1.0)
+        rt = await connect_station(cfg, config, clock, urls, config_dir=args.config, log_path=log_path,
+                                   meta={"command": "fly", "vehicles": urls, "mocap": args.mocap})
+        if args.drone_pose == "vehicle":
+            rt.vehicle_pose = set(rt.drone_loops)
+        mocap = asyncio.get_running_loop().create_task(rt.run_mocap(args.mocap))
+        await rt.start()
+        ui = None
+        if getattr(args, "ui", False):
+            from groundstation.ui import serve_ui
+            ui = asyncio.get_running_loop().create_task(serve_ui(rt, host=args.ui_host, port=args.ui_port,
+                                                                 token=args.ui_token))
+        try:
+            if args.script:
+                text = Path(args.script).read_text(encoding="utf-8")
+                await run_script(rt, parse_script(text, args.script), clock)
+            await run_prompt(rt, history_file=str(Path(cfg.log_dir) / ".history"), clock=clock)
+        finally:
+            for task in (mocap, ui):
+                if task is not None:
+                    task.cancel()
+            await rt.stop()
+            print(f"flight log: {log_path}")
+        return 0
+
+    try:
+        return asyncio.run(main())
+    except KeyboardInterrupt:
+        return 130
+    except (ConfigError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1

@@ -1,0 +1,351 @@
+"""``groundstation sim``: the simulated world and the ground station, over real sockets.
+
+The world (fakes/world.py: SITL fakes, the NatNet fake, the scenario's scripted actors) runs
+in a process of its own; this process is the ground station exactly as in ``fly``: MAVLink
+over TCP to each SITL, NatNet over UDP, the fixed-rate loop, the prompt or a script. With
+``--json`` or ``--script`` it runs the script (default: the scenario's own) to the end and
+prints a summary (:func:`summarize`); ``--speed N`` runs world and station N times faster
+than real time, and the summary says when the machine could not keep up.
+
+``groundstation replay FILE`` flies the SITL fake against a recorded take (.gsrec): the
+actors come from the recording, the drone from the SITL through NatNet... here the take's
+bodies are replayed into the tracker and the drone's pose comes from its autopilot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Sequence
+
+from groundstation.config import ConfigError, load_config
+from groundstation.framing.placement import eye_point
+from groundstation.runtime import (Clock, DroneConfig, Runtime, connect_station, default_log_path,
+                                   load_station_config)
+from groundstation.telemetry import Telemetry
+
+READY_TIMEOUT_S = 20.0
+
+
+# --------------------------------------------------------------------------- summary
+
+
+@dataclass
+class Collector:
+    """What a run did, tick by tick, for the summary (station time; metres; screen units)."""
+
+    arena: tuple[float, float, float]
+    actor_radius: float
+    rate_hz: float
+    ticks_with_shot: int = 0
+    ticks_in_frame: int = 0
+    framing_errors: list = field(default_factory=list)
+    tracking_errors: list = field(default_factory=list)
+    min_actor_distance: float = math.inf
+    left_arena: bool = False
+    max_speed: float = 0.0
+    t_first: float | None = None
+    t_last: float | None = None
+    events: list = field(default_factory=list)
+
+    def __call__(self, tel: Telemetry, rt: Runtime) -> None:
+        self.t_first = tel.t if self.t_first is None else self.t_first
+        self.t_last = tel.t
+        d = rt.drone_loops[tel.drone]
+        airborne = d.phase == "flying" and tel.position is not None and tel.position[2] > 0.3
+        if not airborne:
+            return
+        p = tel.position
+        half_x, half_y = self.arena[0] / 2, self.arena[1] / 2
+        if abs(p[0]) > half_x or abs(p[1]) > half_y or p[2] > self.arena[2]:
+            self.left_arena = True
+        world = rt.world(tel.t)
+        for name in rt.actor_names(world):
+            if name in world.bodies:
+                self.min_actor_distance = min(self.min_actor_distance, math.dist(p, eye_point(world.bodies[name])))
+        if tel.velocity is not None:
+            self.max_speed = max(self.max_speed, math.hypot(*tel.velocity))
+        if tel.distance_to_setpoint is not None:
+            self.tracking_errors.append(tel.distance_to_setpoint)
+        if tel.shot and tel.in_frame is not None:
+            self.ticks_with_shot += 1
+            self.ticks_in_frame += bool(tel.in_frame)
+            if tel.framing_error is not None:
+                self.framing_errors.append(tel.framing_error)
+
+
+def _rms(xs: Sequence[float]) -> float | None:
+    return math.sqrt(sum(x * x for x in xs) / len(xs)) if xs else None
+
+
+def _p99(xs: Sequence[float]) -> float:
+    if not xs:
+        return 0.0
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(math.ceil(0.99 * len(s))) - 1)]
+
+
+def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
+    """The run in numbers (names as the issue gives them; times in station seconds)."""
+    lateness = [x for d in rt.drone_loops.values() for x in d.stats.lateness]
+    misses = sum(d.stats.deadline_misses for d in rt.drone_loops.values())
+    ticks = sum(d.stats.ticks for d in rt.drone_loops.values())
+    period = 1.0 / rt.cfg.rate_hz
+    jitter_p99 = _p99(lateness)
+    kept_up = ticks > 0 and misses <= 0.02 * ticks and jitter_p99 < period
+    return {
+        "in_frame_ratio": (c.ticks_in_frame / c.ticks_with_shot) if c.ticks_with_shot else None,
+        "framing_error_rms": _rms(c.framing_errors),
+        "framing_error_max": max(c.framing_errors) if c.framing_errors else None,
+        "min_actor_distance_m": None if math.isinf(c.min_actor_distance) else c.min_actor_distance,
+        "left_arena": c.left_arena,
+        "tracking_error_rms_m": _rms(c.tracking_errors),
+        "max_speed_mps": c.max_speed,
+        "deadline_misses": misses,
+        "jitter_p99_ms": jitter_p99 * 1000.0,
+        "duration_s": (c.t_last - c.t_first) if c.t_first is not None else 0.0,
+        "ticks": ticks,
+        "speed": speed,
+        "kept_up": kept_up,
+        "safety_radius_m": c.actor_radius,
+        "events": [f"{t:.2f} {d or '-'} {lvl}: {m}" for t, d, lvl, m in rt.events if lvl != "info"][-50:],
+    }
+
+
+# --------------------------------------------------------------------------- the simulation
+
+
+class Simulation:
+    """The world process and a connected :class:`Runtime`; ``async with`` starts and stops both."""
+
+    def __init__(self, scenario: str = "paper-1", *, speed: float = 1.0, seed: int = 0,
+                 config_dir: str | None = None, log_path: str | Path | None = None,
+                 interpolation: str = "framing") -> None:
+        if not speed > 0:
+            raise ConfigError(f"--speed must be positive, got {speed}")
+        from fakes.actors import load_scenario
+        self.scenario = load_scenario(scenario, config_dir)
+        self.speed = float(speed)
+        self.seed = seed
+        self.config_dir = config_dir
+        self.log_path = Path(log_path) if log_path else None
+        self.interpolation = interpolation
+        self.proc: asyncio.subprocess.Process | None = None
+        self.runtime: Runtime | None = None
+        self.collector: Collector | None = None
+        self.clock = Clock(self.speed)
+        self._mocap: asyncio.Task | None = None
+        self._lock = asyncio.Lock()
+
+    async def __aenter__(self) -> "Simulation":
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: Any) -> None:
+        await self.stop()
+
+    async def start(self) -> None:
+        cmd = [sys.executable, "-m", "fakes.world", "--scenario", self.scenario.name, "--speed", str(self.speed),
+               "--seed", str(self.seed)]
+        if self.config_dir:
+            cmd += ["--config", self.config_dir]
+        env = dict(os.environ)
+        root = str(Path(__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+        self.proc = await asyncio.create_subprocess_exec(*cmd, stdin=asyncio.subprocess.PIPE,
+                                                         stdout=asyncio.subprocess.PIPE, env=env)
+        try:
+            line = await asyncio.wait_for(self.proc.stdout.readline(), READY_TIMEOUT_S)
+            ports = json.loads(line)
+        except (asyncio.TimeoutError, ValueError):
+            await self._kill()
+            raise RuntimeError(f"the simulated world did not start (python -m fakes.world --scenario "
+                               f"{self.scenario.name})") from None
+        base = load_station_config(self.config_dir)
+        camera = base.drones[0].camera if base.drones else ""
+        drones = tuple(DroneConfig(name, ports["bodies"][name], camera, f"tcp:127.0.0.1:{port}")
+                       for name, port in ports["mavlink"].items())
+        cfg = replace(base, drones=drones, actors=tuple(self.scenario.actors))
+        config = load_config(self.config_dir)
+        self.runtime = await connect_station(
+            cfg, config, self.clock, {d.name: d.vehicle for d in drones}, config_dir=self.config_dir,
+            log_path=self.log_path, interpolation=self.interpolation, stream_slack=4.0,
+            meta={"command": "sim", "scenario": self.scenario.name, "speed": self.speed, "seed": self.seed})
+        rt = self.runtime
+        self.collector = Collector(tuple(config.arena.size), config.arena.actor_radius, cfg.rate_hz)
+        rt.listeners.append(lambda tel: self.collector(tel, rt))
+        self._mocap = asyncio.get_running_loop().create_task(rt.run_mocap(f"natnet://127.0.0.1:{ports['natnet']}"))
+        await rt.start()
+        await self.wait_for_mocap()
+
+    async def wait_for_mocap(self, timeout: float = 10.0) -> None:
+        rt = self.runtime
+        bodies = {d.cfg.body for d in rt.drone_loops.values()} | set(self.scenario.actors)
+        loop = asyncio.get_running_loop()
+        end = loop.time() + timeout
+        while loop.time() < end:
+            world = rt.world(self.clock.now())
+            if bodies <= set(world.bodies) and not (bodies & world.stale):
+                return
+            await asyncio.sleep(0.02)
+        raise RuntimeError(f"no mocap of {', '.join(sorted(bodies))} within {timeout:g} s")
+
+    async def world_control(self, line: str) -> str:
+        """One fault-injection line to the world process (fakes/world.py); its answer."""
+        async with self._lock:
+            self.proc.stdin.write((line.strip() + "\n").encode())
+            await self.proc.stdin.drain()
+            return (await asyncio.wait_for(self.proc.stdout.readline(), 5.0)).decode().strip()
+
+    def summary(self) -> dict:
+        return summarize(self.collector, self.runtime, self.speed)
+
+    async def stop(self) -> None:
+        if self.runtime is not None:
+            await self.runtime.stop()
+        if self._mocap is not None:
+            self._mocap.cancel()
+            await asyncio.gather(self._mocap, return_exceptions=True)
+        await self._kill()
+
+    async def _kill(self) -> None:
+        p, self.proc = self.proc, None
+        if p is None:
+            return
+        try:
+            p.stdin.close()
+            await asyncio.wait_for(p.wait(), 5.0)
+        except (asyncio.TimeoutError, ProcessLookupError, BrokenPipeError, ConnectionResetError):
+            p.kill()
+            await p.wait()
+
+
+async def run_simulation(scenario: str, *, script: str | None, speed: float, seed: int = 0,
+                         config_dir: str | None = None, log_path: str | Path | None = None,
+                         interpolation: str = "framing", on_reply=None) -> dict:
+    """Fly ``script`` (text; default the scenario's own) in the simulated world; the summary."""
+    from groundstation.operator import parse_script, run_script
+    async with Simulation(scenario, speed=speed, seed=seed, config_dir=config_dir, log_path=log_path,
+                          interpolation=interpolation) as sim:
+        text = sim.scenario.script if script is None else script
+        replies = await run_script(sim.runtime, parse_script(text, f"{scenario} script"), sim.clock)
+        out = sim.summary()
+        out["scenario"] = scenario
+        out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message} for r in replies]
+        if on_reply:
+            for r in replies:
+                on_reply(r)
+    return out
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    if parser.prog.endswith("replay"):
+        parser.add_argument("file", metavar="FILE", help="a .gsrec take")
+    parser.add_argument("--scenario", default="paper-1", help="a scenario of scenarios.toml (see --list)")
+    parser.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    parser.add_argument("--script", default=None, metavar="FILE", help="run this script and exit with a summary")
+    parser.add_argument("--json", action="store_true", help="run the script to the end; print the summary as JSON")
+    parser.add_argument("--speed", type=float, default=1.0, help="N times faster than real time (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the world's noise and wind")
+    parser.add_argument("--config", default=None, metavar="DIR", help="a folder of TOML files over the defaults")
+    parser.add_argument("--log", default=None, metavar="FILE", help="flight log (default: log_dir/sim-<time>.gslog)")
+    parser.add_argument("--interpolation", choices=("framing", "linear"), default="framing",
+                        help="transitions in framing space (default) or the paper's linear-world baseline")
+    try:
+        from groundstation.ui import add_ui_arguments
+        add_ui_arguments(parser)
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def format_summary(s: dict) -> str:
+    def f(v, fmt):
+        return "-" if v is None else format(v, fmt)
+    lines = [f"scenario {s.get('scenario', '?')}: {s['duration_s']:.1f} s at speed {s['speed']:g}",
+             f"  in frame {f(s['in_frame_ratio'], '.1%')} of the shot's ticks; framing error rms "
+             f"{f(s['framing_error_rms'], '.3f')} max {f(s['framing_error_max'], '.3f')} (screen units)",
+             f"  closest to an actor {f(s['min_actor_distance_m'], '.2f')} m (safety radius "
+             f"{s['safety_radius_m']:.2f} m); left the arena: {'YES' if s['left_arena'] else 'no'}",
+             f"  tracking error rms {f(s['tracking_error_rms_m'], '.3f')} m; top speed {s['max_speed_mps']:.2f} m/s",
+             f"  {s['ticks']} ticks, {s['deadline_misses']} deadline misses, jitter p99 {s['jitter_p99_ms']:.1f} ms"]
+    if not s["kept_up"]:
+        lines.append(f"  WARNING: this machine did not keep up at speed {s['speed']:g}: try a lower --speed")
+    for r in s.get("replies", []):
+        if not r["ok"]:
+            lines.append(f"  refused: {r['line']!r}: {r['message']}")
+    for e in s.get("events", []):
+        lines.append(f"  event {e}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fakes.actors import load_scenarios
+    try:
+        scenarios = load_scenarios(args.config)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.list:
+        for name, sc in scenarios.items():
+            print(f"{name:10s} {sc.description}")
+        return 0
+    if args.scenario not in scenarios:
+        print(f"error: --scenario {args.scenario!r}: no such scenario (known: {', '.join(scenarios)})", file=sys.stderr)
+        return 2
+    if not args.speed > 0:
+        print(f"error: --speed must be positive, got {args.speed}", file=sys.stderr)
+        return 2
+    cfg = load_station_config(args.config)
+    log_path = Path(args.log) if args.log else default_log_path(cfg, "sim")
+    script = None
+    if args.script:
+        try:
+            script = Path(args.script).read_text(encoding="utf-8")
+        except OSError as exc:
+            print(f"error: --script {args.script}: {exc.strerror}", file=sys.stderr)
+            return 2
+    batch = args.json or args.script is not None
+    if batch and not getattr(args, "ui", False):
+        from groundstation.operator import OperatorError
+        try:
+            summary = asyncio.run(run_simulation(args.scenario, script=script, speed=args.speed, seed=args.seed,
+                                                 config_dir=args.config, log_path=log_path,
+                                                 interpolation=args.interpolation))
+        except (ConfigError, OperatorError, RuntimeError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        summary["flight_log"] = str(log_path)
+        print(json.dumps(summary) if args.json else format_summary(summary))
+        return 0
+    return asyncio.run(_interactive(args, log_path, script))
+
+
+async def _interactive(args: argparse.Namespace, log_path: Path, script: str | None) -> int:
+    from groundstation.operator import parse_script, run_prompt, run_script
+    async with Simulation(args.scenario, speed=args.speed, seed=args.seed, config_dir=args.config,
+                          log_path=log_path, interpolation=args.interpolation) as sim:
+        ui = None
+        if getattr(args, "ui", False):
+            from groundstation.ui import serve_ui
+            ui = asyncio.get_running_loop().create_task(serve_ui(sim.runtime, host=args.ui_host, port=args.ui_port,
+                                                                 token=args.ui_token))
+        try:
+            if script is not None:
+                await run_script(sim.runtime, parse_script(script, args.script), sim.clock)
+            await run_prompt(sim.runtime, clock=sim.clock)
+        finally:
+            if ui is not None:
+                ui.cancel()
+                await asyncio.gather(ui, return_exceptions=True)
+        print(format_summary({**sim.summary(), "scenario": args.scenario}))
+    print(f"flight log: {log_path}")
+    return 0
