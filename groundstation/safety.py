@@ -355,7 +355,7 @@ def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
     # mocap
     if lost_for > cfg.mocap_land_timeout:
         s = _enter(s, "landing", "mocap", t, ev, "error",
-                   f"drone mocap lost for {lost_for:.2f} s (> {cfg.mocap_land_timeout:g} s): landing")
+                   f"drone mocap lost for {lost_for:.2f} s (limit {cfg.mocap_land_timeout:g} s): landing")
         return s, Decision("land", "landing", f"mocap lost: {why}", tuple(ev))
     if lost_for > cfg.mocap_hold_timeout:
         s = replace(s, fresh_since=None)
