@@ -16,6 +16,10 @@ reads fault-injection lines on stdin (each answered by one line ``ok ...`` or
 * ``link DRONE down|up``: every MAVLink message to and from that drone is dropped;
 * ``battery DRONE FRACTION``: its battery's state of charge is set (0..1);
 * ``truth``: one JSON line of every drone's true pose (for tests).
+
+``--take FILE`` (a .gsrec recording or a Motive CSV take) replaces the scenario's actors
+by the take's bodies (all but the drones' own), replayed on the scene clock from the
+take's first frame, holding each body's last pose at the end.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from dataclasses import replace
 from typing import Callable
 
 from fakes.actors import Scenario, load_scenario
+from groundstation.types import PoseFrame
 from fakes.natnet import NatNetServer
 from fakes.sitl import Sitl
 from groundstation.config import ConfigError
@@ -41,12 +46,44 @@ NATNET_RATE_HZ = 100.0  # scene frames per scene second
 BOOT_S = 2.0
 
 
+def take_sources(frames: list[PoseFrame], skip: set[str]) -> dict[str, Callable[[float], Pose]]:
+    """name -> pose at scene time t (s since the take's first frame), linearly interpolated
+    in position, the nearer frame's orientation; the last pose after the end."""
+    import bisect
+    if not frames:
+        raise ValueError("the take has no frames")
+    t0 = frames[0].t
+    tracks: dict[str, tuple[list[float], list[Pose]]] = {}
+    for f in frames:
+        for name, pose in f.bodies.items():
+            if name in skip:
+                continue
+            ts, ps = tracks.setdefault(name, ([], []))
+            ts.append(f.t - t0)
+            ps.append(pose)
+
+    def source(ts: list[float], ps: list[Pose]) -> Callable[[float], Pose]:
+        def at(t: float) -> Pose:
+            i = bisect.bisect_right(ts, t)
+            if i <= 0:
+                return replace(ps[0], t=t)
+            if i >= len(ts):
+                return replace(ps[-1], t=t)
+            a, b = ps[i - 1], ps[i]
+            w = (t - ts[i - 1]) / max(1e-9, ts[i] - ts[i - 1])
+            pos = tuple(pa + w * (pb - pa) for pa, pb in zip(a.position, b.position))
+            return Pose(t, pos, (a if w < 0.5 else b).orientation)  # type: ignore[arg-type]
+        return at
+
+    return {name: source(ts, ps) for name, (ts, ps) in tracks.items()}
+
+
 class World:
     """A scenario's actors and drones, live on sockets in the running loop."""
 
     def __init__(self, scenario: Scenario, speed: float = 1.0, seed: int = 0,
                  natnet_rate_hz: float = NATNET_RATE_HZ, config_dir: str | None = None,
-                 boot_s: float = BOOT_S) -> None:
+                 boot_s: float = BOOT_S, take: list[PoseFrame] | None = None) -> None:
         if not speed > 0:
             raise ValueError(f"--speed must be positive, got {speed}")
         self.scenario = scenario
@@ -60,7 +97,9 @@ class World:
                                     config_dir=config_dir)
         self._faults: dict[str, tuple[str, float, Pose | None]] = {}  # body -> (kind, until, frozen)
         sources: dict[str, Callable[..., Pose]] = {}
-        for name, fn in scenario.sources().items():
+        actors = (take_sources(take, {d.body for d in scenario.drones.values()}) if take is not None
+                  else scenario.sources())
+        for name, fn in actors.items():
             sources[name] = self._faulty(name, fn)
         for name, d in scenario.drones.items():
             sitl = self.sitls[name]
@@ -167,10 +206,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--speed", type=float, default=1.0, help="scene seconds per wall second")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=None, metavar="DIR")
+    p.add_argument("--take", default=None, metavar="FILE", help="actors from this recording (.gsrec or Motive CSV)")
     args = p.parse_args(argv)
     try:
-        world = World(load_scenario(args.scenario, args.config), args.speed, args.seed, config_dir=args.config)
-    except (ConfigError, ValueError) as exc:
+        take = None
+        if args.take:
+            from mocap.recording import open_frames
+            take = open_frames(args.take)
+        world = World(load_scenario(args.scenario, args.config), args.speed, args.seed, config_dir=args.config,
+                      take=take)
+    except (ConfigError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:

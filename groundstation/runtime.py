@@ -723,15 +723,14 @@ class Runtime:
             finally:
                 session.close()
         elif url.startswith("replay:"):
-            from mocap.recording import read_recording
-            rec = read_recording(url[len("replay:"):])
+            from mocap.recording import open_frames
+            frames_ = open_frames(url[len("replay:"):])
             t0 = self.clock.now()
-            first = None
-            for frame in rec.frames:
-                first = frame.t if first is None else first
-                await self.clock.sleep_until(t0 + frame.t - first)
-                bodies = {n: replace(p, t=t0 + p.t - first) for n, p in frame.bodies.items()}
-                self.feed(PoseFrame(t0 + frame.t - first, bodies))
+            first = frames_[0].t if frames_ else 0.0
+            for frame in frames_:
+                t = t0 + frame.t - first
+                await self.clock.sleep_until(t)
+                self.feed(PoseFrame(t, {n: replace(p, t=t) for n, p in frame.bodies.items()}))
         else:
             raise ConfigError(f"--mocap {url!r}: expected natnet://HOST[:PORT], zenoh or replay:FILE")
 

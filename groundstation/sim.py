@@ -7,9 +7,10 @@ over TCP to each SITL, NatNet over UDP, the fixed-rate loop, the prompt or a scr
 prints a summary (:func:`summarize`); ``--speed N`` runs world and station N times faster
 than real time, and the summary says when the machine could not keep up.
 
-``groundstation replay FILE`` flies the SITL fake against a recorded take (.gsrec): the
-actors come from the recording, the drone from the SITL through NatNet... here the take's
-bodies are replayed into the tracker and the drone's pose comes from its autopilot.
+``groundstation replay FILE`` flies the SITL fake against a recorded take (.gsrec or a
+Motive CSV): the world process streams the take's actors (not its drone) on the scene
+clock, and the simulated drone flies them as in ``sim``; its default script frames the
+take's first actor for the take's length.
 """
 
 from __future__ import annotations
@@ -126,11 +127,14 @@ class Simulation:
 
     def __init__(self, scenario: str = "paper-1", *, speed: float = 1.0, seed: int = 0,
                  config_dir: str | None = None, log_path: str | Path | None = None,
-                 interpolation: str = "framing") -> None:
+                 interpolation: str = "framing", take: str | None = None) -> None:
         if not speed > 0:
             raise ConfigError(f"--speed must be positive, got {speed}")
         from fakes.actors import load_scenario
         self.scenario = load_scenario(scenario, config_dir)
+        self.take = take
+        if take is not None:
+            self.scenario = take_scenario(self.scenario, take)
         self.speed = float(speed)
         self.seed = seed
         self.config_dir = config_dir
@@ -155,6 +159,8 @@ class Simulation:
                "--seed", str(self.seed)]
         if self.config_dir:
             cmd += ["--config", self.config_dir]
+        if self.take:
+            cmd += ["--take", str(self.take)]
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parent.parent)
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
@@ -226,13 +232,31 @@ class Simulation:
             await p.wait()
 
 
+def take_scenario(base: Any, path: str) -> Any:
+    """``base`` with the take's actors (every body but the drones') and a default script that
+    frames the first of them for the take's length."""
+    from fakes.actors import ActorScript
+    from mocap.recording import open_frames
+    frames = open_frames(path)
+    if not frames:
+        raise ConfigError(f"{path}: the take has no frames")
+    drones = {d.body for d in base.drones.values()}
+    names = sorted({n for f in frames for n in f.bodies} - drones)
+    if not names:
+        raise ConfigError(f"{path}: the take has no actor bodies (only {', '.join(sorted(drones))})")
+    length = frames[-1].t - frames[0].t
+    actors = {n: ActorScript(n, ((0.0, 0.0),)) for n in names}  # names only: the take moves them
+    script = f"takeoff\nwait 3s\nMS on {names[0]}\nwait {max(1.0, length):.1f}s\nland\nwait 4s\n"
+    return replace(base, name=base.name, description=f"replay of {path}", actors=actors, script=script)
+
+
 async def run_simulation(scenario: str, *, script: str | None, speed: float, seed: int = 0,
                          config_dir: str | None = None, log_path: str | Path | None = None,
-                         interpolation: str = "framing", on_reply=None) -> dict:
+                         interpolation: str = "framing", on_reply=None, take: str | None = None) -> dict:
     """Fly ``script`` (text; default the scenario's own) in the simulated world; the summary."""
     from groundstation.operator import parse_script, run_script
     async with Simulation(scenario, speed=speed, seed=seed, config_dir=config_dir, log_path=log_path,
-                          interpolation=interpolation) as sim:
+                          interpolation=interpolation, take=take) as sim:
         text = sim.scenario.script if script is None else script
         replies = await run_script(sim.runtime, parse_script(text, f"{scenario} script"), sim.clock)
         out = sim.summary()
@@ -298,6 +322,10 @@ def run(args: argparse.Namespace) -> int:
         for name, sc in scenarios.items():
             print(f"{name:10s} {sc.description}")
         return 0
+    take = getattr(args, "file", None)
+    if take is not None and not Path(take).is_file():
+        print(f"error: {take}: no such file", file=sys.stderr)
+        return 2
     if args.scenario not in scenarios:
         print(f"error: --scenario {args.scenario!r}: no such scenario (known: {', '.join(scenarios)})", file=sys.stderr)
         return 2
@@ -313,13 +341,13 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             print(f"error: --script {args.script}: {exc.strerror}", file=sys.stderr)
             return 2
-    batch = args.json or args.script is not None
+    batch = args.json or args.script is not None or take is not None
     if batch and not getattr(args, "ui", False):
         from groundstation.operator import OperatorError
         try:
             summary = asyncio.run(run_simulation(args.scenario, script=script, speed=args.speed, seed=args.seed,
                                                  config_dir=args.config, log_path=log_path,
-                                                 interpolation=args.interpolation))
+                                                 interpolation=args.interpolation, take=take))
         except (ConfigError, OperatorError, RuntimeError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
