@@ -527,7 +527,19 @@ async def run_prompt(station: Station, *, input=None, output=None, history_file:
         failed = sum(not r.ok for r in done)
         out(f"script {path} done: {len(done)} lines, {failed} failed")
 
-    watcher = asyncio.create_task(_watch_events(station, out, refresh))
+    # the runtime's events as they happen when it offers a listener list, else the
+    # safety changes and warnings seen in the telemetry
+    listeners = getattr(station, "event_listeners", None)
+
+    def on_event(t: float, drone: str | None, level: str, message: str) -> None:
+        out(f"{level}: {drone + ': ' if drone else ''}{message}" if level != "info"
+            else f"{drone + ': ' if drone else ''}{message}")
+
+    if isinstance(listeners, list):
+        listeners.append(on_event)
+        watcher = None
+    else:
+        watcher = asyncio.create_task(_watch_events(station, out, refresh))
     try:
         with patch_stdout(raw=True):
             while True:
@@ -584,7 +596,10 @@ async def run_prompt(station: Station, *, input=None, output=None, history_file:
                     reply = Reply(False, f"{type(e).__name__}: {e}", cmd.drone, line)
                 record(reply)
     finally:
-        watcher.cancel()
+        if watcher is not None:
+            watcher.cancel()
+        if isinstance(listeners, list) and on_event in listeners:
+            listeners.remove(on_event)
         if script_task is not None and not script_task.done():
             script_task.cancel()
         for task in (watcher, script_task):

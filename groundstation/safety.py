@@ -269,7 +269,7 @@ def _watch_pose(s: SupervisorState, i: SupervisorInputs, cfg: SafetyConfig, t: f
         lg = s.repeat_since if s.last_good is None else min(s.last_good, s.repeat_since)
         return replace(s, last_good=lg), False, f"the drone's pose is frozen ({s.repeats + 1} identical frames)"
     good_t = t - i.mocap_age
-    return replace(s, last_good=good_t if s.last_good is None else max(s.last_good, good_t)), True, ""
+    return replace(s, last_good=good_t), True, ""
 
 
 def _enter(s: SupervisorState, state: str, reason: str, t: float, events: list[SafetyEvent],

@@ -275,3 +275,27 @@ def test_prompt_ends_at_end_of_input():
 
     replies, st = asyncio.run(session())
     assert st.calls == [("D1", "land")] and replies[0].ok
+
+
+def test_prompt_prints_the_runtimes_events_through_its_listeners():
+    class EventStation(RecordingStation):
+        def __init__(self):
+            super().__init__()
+            self.event_listeners = []
+
+    async def session():
+        st = EventStation()
+        printed: list[str] = []
+        with create_pipe_input() as inp:
+            task = asyncio.create_task(run_prompt(st, input=inp, output=DummyOutput(), write=printed.append))
+            await until(lambda: st.event_listeners, "listening")
+            for fn in st.event_listeners:
+                fn(1.0, "D1", "error", "drone mocap lost for 0.50 s: landing")
+                fn(1.5, None, "info", "zenoh commands on")
+            inp.send_text("quit\n")
+            await asyncio.wait_for(task, 5.0)
+        return st, printed
+
+    st, printed = asyncio.run(session())
+    assert printed == ["error: D1: drone mocap lost for 0.50 s: landing", "zenoh commands on"]
+    assert st.event_listeners == []  # unsubscribed at the end

@@ -264,7 +264,7 @@ inputs_st = st.builds(
 )
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.lists(inputs_st, min_size=1, max_size=40))
 def test_supervisor_properties(seq):
     """Whatever happens: a known action; a failing planner, stale mocap or a lost link in
@@ -272,16 +272,19 @@ def test_supervisor_properties(seq):
     the drone is down and disarmed."""
     s = SupervisorState()
     landing = False
+    last_good = None
     for k, i in enumerate(seq):
         t = k * TICK
         s, d = supervise(s, i, t, CFG)
+        if i.mocap_age is not None and i.pose_valid and (i.pose is None or math.isfinite(i.pose.position[0])):
+            last_good = t - i.mocap_age
         assert d.action in ACTIONS
         assert all(e.level in ("info", "warning", "error") and e.message for e in d.events)
         up = i.airborne
         if up and not i.link_ok:
             assert d.action == "stop-streaming" and d.failsafe
         if up and i.link_ok:
-            if i.failure or i.mocap_age is None or i.mocap_age > CFG.mocap_hold_timeout or not i.pose_valid:
+            if i.failure or last_good is None or t - last_good > CFG.mocap_hold_timeout:
                 assert d.action != "fly"
             if landing:
                 assert d.action == "land"
