@@ -1,0 +1,476 @@
+"""The web interface's pure parts: camera geometry as the page draws it, coalescing to
+the display rate, completion and history, binding rules, and the token gate over real
+loopback HTTP. Also home of ``FakeStation``, the small Station the browser tests fly
+(``python tests/test_ui.py serve --port N``) until and besides ``groundstation sim --ui``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import sys
+from dataclasses import replace
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from groundstation.config import load_config
+from groundstation.director import DirectorError, direct
+from groundstation.framing.camera import Camera, Orientation, project
+from groundstation.framing.placement import PlacementError, place
+from groundstation.psl import PSLError, parse
+from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
+from groundstation.types import Pose
+from groundstation.ui.view import (
+    CommandHistory,
+    FramePump,
+    UiError,
+    build_frame,
+    camera_euler,
+    check_binding,
+    complete,
+    frustum_local,
+    frustum_world,
+    is_loopback,
+    preview_camera,
+    project_actors,
+    resample_path,
+    rotation_from_euler_zxy,
+)
+
+# --- a small simulated station ----------------------------------------------------------
+
+
+class FakeStation:
+    """A Station whose drones fly first-order kinematics (speed and yaw-rate limited) to the
+    real placement of the PSL sentence they were given. Not the runtime: a plant for UI tests."""
+
+    def __init__(self, n_drones: int = 1, telemetry_hz: float = 50.0, actors=("A", "B")):
+        self.cfg = load_config()
+        self.cam = self.cfg.camera()
+        self._drones = [f"D{i + 1}" for i in range(n_drones)]
+        self._selected = self._drones[0]
+        self.rate = telemetry_hz
+        self.t = 0.0
+        self.actor_poses = {"A": Pose.from_heading(0.0, (0.0, 0.0, 1.6), 0.0),
+                            "B": Pose.from_heading(0.0, (1.2, 0.8, 1.7), math.pi)}
+        self.actor_poses = {k: v for k, v in self.actor_poses.items() if k in actors}
+        self.state = {}
+        for i, d in enumerate(self._drones):
+            a = 2 * math.pi * i / max(1, n_drones)
+            self.state[d] = {"p": [-2.5 * math.cos(a), -2.5 * math.sin(a), 0.0], "yaw": a, "armed": False,
+                             "mode": "LANDED", "goal": None, "goal_yaw": None, "pitch": self.cam.mount.pitch,
+                             "spec": None, "path": (), "battery": 1.0, "recording": False, "camera": "fixed",
+                             "target": {}}
+        self.latest: dict[str, Telemetry] = {}
+        self.executed: list[str] = []
+        self._tick_all()
+
+    # Station protocol
+    @property
+    def drones(self):
+        return tuple(self._drones)
+
+    @property
+    def actors(self):
+        return tuple(self.actor_poses)
+
+    @property
+    def selected(self):
+        return self._selected
+
+    def telemetry(self, drone):
+        return self.latest.get(drone)
+
+    def view(self, d) -> CameraView:
+        s = self.state[d]
+        return CameraView(d, tuple(s["p"]), s["yaw"], s["pitch"], 0.0, self.cam.hfov, self.cam.aspect, "fixed")
+
+    def scene(self) -> Scene:
+        return Scene(t=self.t, arena=tuple(self.cfg.arena.size),
+                     obstacles=({"center": (2.8, 2.0, 0.5), "size": (0.6, 0.6, 1.0)},),
+                     actors={n: p.position for n, p in self.actor_poses.items()},
+                     actor_headings={n: p.heading for n, p in self.actor_poses.items()},
+                     actor_radius=self.cfg.arena.actor_radius,
+                     cameras=tuple(self.view(d) for d in self._drones),
+                     paths={d: s["path"] for d, s in self.state.items() if s["path"]})
+
+    async def execute(self, line, drone=None):
+        self.executed.append(line)
+        text = line.strip()
+        if ":" in text.split(" ")[0]:
+            head, _, text = text.partition(":")
+            drone, text = head.strip(), text.strip()
+        d = drone or self._selected
+        if d not in self.state:
+            return Reply(False, f"unknown drone {d!r} (known: {', '.join(self._drones)})", line=line)
+        s = self.state[d]
+        word, _, rest = text.partition(" ")
+        if word == "arm":
+            s["armed"] = True
+            return Reply(True, f"{d} armed", d, line)
+        if word == "disarm":
+            if s["p"][2] > 0.05:
+                return Reply(False, f"{d} is flying: land first", d, line)
+            s["armed"] = False
+            return Reply(True, f"{d} disarmed", d, line)
+        if word == "takeoff":
+            if not s["armed"]:
+                return Reply(False, f"take-off refused: {d} is not armed", d, line)
+            s.update(mode="GUIDED", goal=[s["p"][0], s["p"][1], float(rest or 1.5)], goal_yaw=s["yaw"])
+            return Reply(True, f"{d} taking off", d, line)
+        if word == "land":
+            s.update(mode="LAND", goal=[s["p"][0], s["p"][1], 0.0], spec=None, target={}, path=())
+            return Reply(True, f"{d} landing", d, line)
+        if word == "hold":
+            s.update(mode="HOLD", goal=list(s["p"]), spec=None, path=())
+            return Reply(True, f"{d} holding", d, line)
+        if word == "kill":
+            s.update(armed=False, mode="KILLED", goal=None, spec=None)
+            return Reply(True, f"{d} motors cut", d, line)
+        if word == "drone":
+            if rest not in self.state:
+                return Reply(False, f"unknown drone {rest!r} (known: {', '.join(self._drones)})", line=line)
+            self._selected = rest
+            return Reply(True, f"selected {rest}", rest, line)
+        if word == "camera":
+            if rest not in self.cfg.cameras:
+                return Reply(False, f"unknown camera {rest!r}", d, line)
+            s["camera"] = rest
+            return Reply(True, f"{d} camera {rest}", d, line)
+        if word == "record":
+            s["recording"] = rest == "start"
+            return Reply(True, f"{d} recording {'started' if s['recording'] else 'stopped'}", d, line)
+        try:
+            spec = direct(parse(text), self.cfg.framing, self.actors)
+            pl = place(spec, {n: self.actor_poses[n] for n in self.actors}, self.cam)
+        except (PSLError, DirectorError, PlacementError) as e:
+            return Reply(False, str(e), d, line)
+        if not s["armed"]:
+            s["armed"] = True
+        s.update(mode="GUIDED", goal=list(pl.position), goal_yaw=pl.orientation.yaw, spec=spec,
+                 target={sub.name: tuple(sub.screen) for sub in spec.subjects},
+                 path=(tuple(s["p"]), tuple(pl.position)))
+        return Reply(True, f"{d}: {spec.size.value} on {', '.join(x.name for x in spec.subjects)}",
+                     d, line, spec.warnings + pl.warnings)
+
+    # the plant
+    def step(self, dt: float) -> None:
+        self.t += dt
+        for d, s in self.state.items():
+            if s["goal"] is not None and s["armed"]:
+                err = [g - p for g, p in zip(s["goal"], s["p"])]
+                dist = math.sqrt(sum(e * e for e in err))
+                v = min(1.2, 1.5 * dist)
+                if dist > 1e-9:
+                    s["p"] = [p + e / dist * min(dist, v * dt) for p, e in zip(s["p"], err)]
+                if s["goal_yaw"] is not None:
+                    dy = (s["goal_yaw"] - s["yaw"] + math.pi) % (2 * math.pi) - math.pi
+                    s["yaw"] += max(-1.5 * dt, min(1.5 * dt, dy))
+                if s["mode"] == "LAND" and s["p"][2] < 0.02:
+                    s.update(mode="LANDED", armed=False, goal=None)
+            if s["mode"] == "KILLED":
+                s["p"][2] = max(0.0, s["p"][2] - 3.0 * dt)
+            if s["armed"]:
+                s["battery"] = max(0.0, s["battery"] - 0.0005 * dt)
+        self._tick_all()
+
+    def _tick_all(self) -> None:
+        for d, s in self.state.items():
+            v = self.view(d)
+            o = Orientation(v.yaw, v.pitch)
+            screen = {}
+            for n, p in self.actor_poses.items():
+                x, y, depth = project(self.cam, v.position, o, p.position)
+                if depth > 0:
+                    screen[n] = (x, y)
+            errs = [math.dist(screen[n], xy) for n, xy in s["target"].items() if n in screen]
+            dist = math.dist(s["goal"], s["p"]) if s["goal"] is not None else None
+            self.latest[d] = Telemetry(
+                t=self.t, drone=d, mode=s["mode"], armed=s["armed"], link_ok=True, mocap_ok=True,
+                battery=s["battery"], position=tuple(s["p"]), velocity=(0.0, 0.0, 0.0), yaw=s["yaw"],
+                pitch=0.0, roll=0.0, setpoint=tuple(s["goal"]) if s["goal"] else None,
+                distance_to_setpoint=dist,
+                framing_error=math.sqrt(sum(e * e for e in errs) / len(errs)) if errs else None,
+                in_frame=all(abs(x) <= 1 and abs(y) <= 1 for x, y in screen.values()) if s["target"] else None,
+                screen=screen, target_screen=dict(s["target"]), shot=s["spec"].text if s["spec"] else "",
+                shot_progress=None if dist is None else max(0.0, 1.0 - dist / 3.0), camera=s["camera"],
+                recording=s["recording"], jitter_ms=0.3 + 0.2 * math.sin(7 * self.t))
+
+    async def run(self) -> None:
+        """Tick in real time at the telemetry rate, forever."""
+        loop = asyncio.get_running_loop()
+        last = loop.time()
+        while True:
+            await asyncio.sleep(1.0 / self.rate)
+            now = loop.time()
+            self.step(min(0.1, now - last))
+            last = now
+
+
+# --- geometry ---------------------------------------------------------------------------
+
+angles = st.floats(-math.pi, math.pi)
+pitches = st.floats(-1.4, 1.4)
+
+
+def _view(yaw=0.3, pitch=-0.2, roll=0.0, pos=(1.0, -2.0, 1.5), hfov=math.radians(84), aspect=16 / 9):
+    return CameraView("D1", pos, yaw, pitch, roll, hfov, aspect, "fixed")
+
+
+@settings(max_examples=60, deadline=None)
+@given(angles, pitches, st.floats(-0.5, 0.5))
+def test_the_frustum_rotation_the_page_applies_is_the_camera_basis(yaw, pitch, roll):
+    r = rotation_from_euler_zxy(*camera_euler(_view(yaw, pitch, roll)))
+    right, forward, up = Orientation(yaw, pitch, roll).basis()
+    for col, axis in enumerate((right, forward, up)):
+        for i in range(3):
+            assert r[i][col] == pytest.approx(axis[i], abs=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(angles, pitches, st.floats(math.radians(30), math.radians(120)), st.floats(1.0, 2.5))
+def test_frustum_corners_land_on_the_image_corners(yaw, pitch, hfov, aspect):
+    v = _view(yaw, pitch, 0.0, hfov=hfov, aspect=aspect)
+    corners = frustum_world(v, depth=2.0)
+    cam, o = Camera(hfov, aspect), Orientation(yaw, pitch)
+    got = [project(cam, v.position, o, c) for c in corners]
+    want = [(-1, 1), (1, 1), (1, -1), (-1, -1)]
+    for (x, y, depth), (wx, wy) in zip(got, want):
+        assert (x, y) == pytest.approx((wx, wy), abs=1e-9)
+        assert depth == pytest.approx(2.0)
+    assert len(frustum_local(hfov, aspect)) == 8
+
+
+def test_preview_camera_matches_the_lens():
+    v = _view(hfov=math.radians(84), aspect=16 / 9)
+    pc = preview_camera(v)
+    # three.js fov is vertical: tan(vfov/2) = tan(hfov/2) / aspect
+    assert math.tan(math.radians(pc["vfov_deg"]) / 2) == pytest.approx(math.tan(math.radians(42)) / (16 / 9))
+    d = [pc["look_at"][i] - pc["position"][i] for i in range(3)]
+    assert math.hypot(*d) == pytest.approx(1.0)
+    assert math.atan2(d[1], d[0]) == pytest.approx(v.yaw)
+    assert math.degrees(math.asin(d[2])) == pytest.approx(math.degrees(v.pitch))
+
+
+def test_actors_project_where_the_placement_put_them():
+    st_ = FakeStation()
+    cfg = st_.cfg
+    spec = direct(parse("MS on A 34left screencenter"), cfg.framing, st_.actors)
+    pl = place(spec, st_.actor_poses, st_.cam)
+    v = CameraView("D1", pl.position, pl.orientation.yaw, pl.orientation.pitch, 0.0, st_.cam.hfov,
+                   st_.cam.aspect, "fixed")
+    got = project_actors(v, {"A": st_.actor_poses["A"].position, "behind": tuple(
+        pl.position[i] - 3 * Orientation(pl.orientation.yaw, pl.orientation.pitch).basis()[1][i] for i in range(3))})
+    assert got["A"] == pytest.approx(list(pl.screen["A"]), abs=1e-9)
+    assert got["A"] == pytest.approx(list(spec.subjects[0].screen), abs=0.05)
+    assert got["behind"] is None
+
+
+def test_resample_path_spacing_and_ends():
+    pts = resample_path([(0, 0, 1), (1, 0, 1), (1, 2, 1)], spacing=0.1)
+    assert pts[0] == [0, 0, 1] and pts[-1] == pytest.approx([1, 2, 1])
+    gaps = [math.dist(a, b) for a, b in zip(pts, pts[1:])]
+    assert max(gaps) <= 0.1 + 1e-9 and len(pts) == 31
+    assert resample_path([]) == []
+
+
+# --- coalescing -------------------------------------------------------------------------
+
+
+def test_frames_are_coalesced_to_the_display_rate():
+    """50 Hz telemetry read at 15 Hz: one frame per display tick, each with the newest
+    telemetry; no frame when nothing ticked; a path is sent only when it changes."""
+    st_ = FakeStation(n_drones=5)
+    pump = FramePump(st_)
+    first = pump.next_frame()
+    assert set(first["drones"]) == set(st_.drones) and first["preview"] is not None
+    assert pump.next_frame() is None  # nothing ticked
+    asyncio.run(st_.execute("MS on A 34left screencenter"))
+    sent_paths, frames, telemetry_ticks = [], [], 0
+    for k in range(1, 401):  # 8 s of 50 Hz telemetry
+        st_.step(0.02)
+        telemetry_ticks += 1
+        if k % 3 == 0 or k % 10 == 0:  # display ticks at about 15-20 Hz
+            f = pump.next_frame()
+            frames.append(f)
+            assert f["monitor"]["t"] == pytest.approx(st_.t)
+            if f["paths"]:
+                sent_paths.append(f["paths"])
+    assert len(frames) < telemetry_ticks / 2
+    assert len(sent_paths) == 1 and "D1" in sent_paths[0]  # the path went once
+    f = frames[-1]
+    assert f["targets"] == {"A": [0.0, pytest.approx(f["targets"]["A"][1])]}
+    assert f["monitor"]["distance_to_setpoint"] < 0.01  # the drone flew there
+    assert f["expected_screen"]["A"] == pytest.approx(f["targets"]["A"], abs=0.02)
+    asyncio.run(st_.execute("land"))
+    st_.step(0.02)
+    assert pump.next_frame()["paths"] == {"D1": []}  # the path is cleared on the page too
+
+
+def test_build_frame_without_telemetry_or_camera():
+    sc = Scene(t=0.0, arena=(8.0, 6.0, 3.0), actors={"A": (0.0, 0.0, 1.6)})
+    f = build_frame("D1", ["D1"], {"D1": None}, sc)
+    assert f["drones"] == {} and f["preview"] is None and f["monitor"] == {} and f["targets"] == {}
+    tel = Telemetry(t=1.0, drone="D1", battery=float("nan"), yaw=math.pi / 2, position=(1.0, 2.0, 3.0))
+    f = build_frame("D1", ["D1"], {"D1": tel}, sc)
+    assert f["monitor"]["battery"] is None and f["monitor"]["yaw_deg"] == pytest.approx(90.0)
+    assert f["drones"]["D1"]["position"] == [1.0, 2.0, 3.0]
+
+
+# --- interpreter helpers ------------------------------------------------------------------
+
+
+def test_completion_extends_the_line_with_what_the_prompt_offers():
+    from groundstation.operator import completions
+
+    station = FakeStation(2)
+    offer = lambda text: complete(text, completions(station, text))  # noqa: E731
+    assert offer("MS on A 34l") == ("MS on A 34left ", ["34left"])
+    line, options = offer("MS on A screen")
+    assert line == "MS on A screen" and "screencenter" in options and "screenleft" in options
+    assert offer("MS on A screenc")[0] == "MS on A screencenter "
+    assert offer("ta") == ("takeoff ", ["takeoff"])
+    assert offer("drone D")[0] == "drone D" and set(offer("drone D")[1]) == {"D1", "D2"}
+    assert complete("MS on Al", ["Alice", "and"]) == ("MS on Alice ", ["Alice"])
+    assert complete("zzz", ["arm"]) == ("zzz", [])
+    assert complete("", ["arm"]) == ("", [])
+
+
+def test_history_walks_back_and_forward():
+    h = CommandHistory()
+    for line in ("arm", "takeoff", "takeoff", "MS on A"):
+        h.add(line)
+    assert h.lines == ["arm", "takeoff", "MS on A"]
+    assert [h.back(), h.back(), h.back(), h.back()] == ["MS on A", "takeoff", "arm", "arm"]
+    assert [h.forward(), h.forward(), h.forward()] == ["takeoff", "MS on A", ""]
+
+
+# --- binding and the token gate -----------------------------------------------------------
+
+
+def test_only_loopback_goes_without_a_token():
+    for host in ("127.0.0.1", "127.1.2.3", "::1", "[::1]", "localhost"):
+        assert is_loopback(host)
+        check_binding(host, 8080, None)
+    for host in ("0.0.0.0", "192.168.1.10", "::", "example.org"):
+        assert not is_loopback(host)
+        with pytest.raises(UiError, match="needs --ui-token"):
+            check_binding(host, 8080, None)
+        check_binding(host, 8080, "s3cret")
+    with pytest.raises(UiError, match="not a TCP port"):
+        check_binding("127.0.0.1", 70000, None)
+    with pytest.raises(UiError, match="empty token"):
+        check_binding("127.0.0.1", 8080, " ")
+
+
+def test_ui_arguments_and_their_checks():
+    from groundstation.ui import add_ui_arguments, ui_options
+
+    p = argparse.ArgumentParser()
+    add_ui_arguments(p)
+    a = p.parse_args(["--ui"])
+    assert a.ui and ui_options(a) == {"host": "127.0.0.1", "port": 8080, "token": None, "video_url": None}
+    with pytest.raises(UiError, match="0.0.0.0"):
+        ui_options(p.parse_args(["--ui", "--ui-host", "0.0.0.0"]))
+    assert ui_options(p.parse_args(["--ui", "--ui-host", "0.0.0.0", "--ui-token", "t"]))["token"] == "t"
+
+
+def test_token_gate_over_loopback_http():
+    """The gate in front of a real app: 403 without the token, the page with it (and a
+    cookie that then suffices), websockets closed without it."""
+    import socket
+
+    import uvicorn
+    from starlette.applications import Starlette
+    from starlette.responses import PlainTextResponse
+    from starlette.routing import Route, WebSocketRoute
+
+    from groundstation.ui.app import TokenGate
+
+    async def hello(request):
+        return PlainTextResponse("hello")
+
+    async def ws(websocket):
+        await websocket.accept()
+        await websocket.send_text("hi")
+        await websocket.close()
+
+    app = TokenGate(Starlette(routes=[Route("/", hello), WebSocketRoute("/ws", ws)]), "s3cret")
+
+    async def http_get(port, path, cookie=None):
+        r, w = await asyncio.open_connection("127.0.0.1", port)
+        extra = f"Cookie: {cookie}\r\n" if cookie else ""
+        w.write(f"GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n{extra}\r\n".encode())
+        data = await r.read()
+        w.close()
+        return data.decode()
+
+    async def ws_status(port, path):
+        r, w = await asyncio.open_connection("127.0.0.1", port)
+        w.write(f"GET {path} HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n".encode())
+        line = await r.readline()
+        w.close()
+        return line.decode()
+
+    async def main():
+        sock = socket.socket()
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+        server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
+        task = asyncio.ensure_future(server.serve(sockets=[sock]))
+        while not server.started:
+            await asyncio.sleep(0.01)
+        try:
+            assert " 403 " in (await http_get(port, "/")).splitlines()[0]
+            assert " 403 " in (await http_get(port, "/?token=wrong")).splitlines()[0]
+            ok = await http_get(port, "/?token=s3cret")
+            assert " 200 " in ok.splitlines()[0] and ok.endswith("hello")
+            cookie = next(l for l in ok.splitlines() if l.lower().startswith("set-cookie:")).split(":", 1)[1]
+            cookie = cookie.split(";")[0].strip()
+            assert (await http_get(port, "/other-asset", cookie)).splitlines()[0].split()[1] == "404"
+            assert " 403 " in (await http_get(port, "/", "gs_ui_token=nope")).splitlines()[0]
+            assert " 101 " in await ws_status(port, "/ws?token=s3cret")
+            assert " 101 " not in await ws_status(port, "/ws")
+        finally:
+            server.should_exit = True
+            await task
+
+    asyncio.run(main())
+
+
+# --- serve the fake station (used by tests/test_ui_browser.py) -----------------------------
+
+
+def _serve_main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="tests/test_ui.py serve")
+    p.add_argument("--port", type=int, required=True)
+    p.add_argument("--drones", type=int, default=1)
+    p.add_argument("--rate", type=float, default=50.0)
+    p.add_argument("--token", default=None)
+    p.add_argument("--host", default="127.0.0.1")
+    a = p.parse_args(argv)
+    from groundstation.ui import serve_ui
+
+    async def main():
+        station = FakeStation(a.drones, a.rate)
+        runner = asyncio.ensure_future(station.run())
+        try:
+            await serve_ui(station, host=a.host, port=a.port, token=a.token,
+                           on_ready=lambda url: print(f"ui: {url}", flush=True))
+        finally:
+            runner.cancel()
+
+    try:
+        asyncio.run(main())
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+if __name__ == "__main__":
+    if sys.argv[1:2] == ["serve"]:
+        sys.exit(_serve_main(sys.argv[2:]))
