@@ -1,0 +1,654 @@
+"""Transitions in framing space (paper, section 4.2).
+
+A transition goes from the framing the drone has now to a :class:`ShotSpec` over
+[t0, tf]. Its start is the inverse of the framing core: the visual properties the
+drone's camera sees from where it is (``recover`` below). Every tick each property is
+blended with the paper's clamped formula
+
+    P(t) = P(t0) zeta((tf - t) / (tf - t0)) + P(tf) zeta((t - t0) / (tf - t0)),
+
+(with an optional ease applied to the weight) and the blend is placed again against the
+actors' *current* poses, so moving actors stay framed while the drone moves; after tf
+the shot is held and keeps tracking. ``P(tf)`` is re-solved every tick too (a profile is
+relative to the actor's heading).
+
+The properties (:class:`FramingPoint`): the screen position of every subject; one
+subject (the sphere): profile angle, vertical angle and size (framed height, blended in
+log so a zoom feels uniform); two subjects (the torus of the screen-left A and the
+screen-right B): theta (where the camera sits along the pair: the two-subject profile)
+and phi (the vertical angle); their size follows from theta. Angles go the short way
+round unless ``turn`` asks for a direction; theta is not an angle round anything and is
+blended linearly.
+
+``mode="linear"`` is the paper's failing baseline (its figure of the linear
+interpolation): world position and camera yaw/pitch blended straight from the drone's
+pose to the shot's placement at t0.
+
+Safety (``_allowed``): a placement inside an actor's safety radius (plus
+``clearance_margin``) or outside the geofence is replaced by the nearest one allowed,
+with a warning. One subject: the camera moves out along its ray from the subject (the
+same profile and vertical angle) and the shot gets wider; or in along it to stay inside
+the geofence. Two subjects: theta is clamped into the interval where both distances are
+allowed (TECHNICAL_NOTES 2.7), or moved along the torus into the geofence. When the
+manifold has no allowed point, the position is clamped into the geofence and pushed out
+of every actor, and the camera re-aimed (the framing is degraded; the warning says so).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Collection, Mapping
+
+from groundstation.config import ArenaConfig, ConfigError, load_raw, number
+from groundstation.framing import vec
+from groundstation.framing.camera import Camera, Orientation, project, rollfree_aim
+from groundstation.framing.placement import Placement, PlacementError, place
+from groundstation.framing.sphere import sphere_coords
+from groundstation.framing.toric import ToricCoords, screen_alpha, toric_coords, toric_position
+from groundstation.framing.vec import Vec
+from groundstation.safety import geofence_bounds
+from groundstation.types import CameraGoal, Pose, ShotSpec, SubjectSpec, Transition as Cut, WorldState
+
+EASES = ("linear", "sine", "smoothstep")
+MODES = ("framing", "linear")
+_THETA_MARGIN = 2e-3  # rad: theta is kept this far from the two subjects (placement's margin x 2)
+
+
+class PlannerError(ValueError):
+    """A transition that cannot be planned (bad mode, a subject without a pose)."""
+
+
+# ---------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """``[planner]`` of ``config/planner.toml`` (speeds m/s, times s, lengths m)."""
+
+    default_speed: float = 0.5
+    min_duration: float = 1.0
+    max_average_speed: float = 0.8
+    ease: str = "sine"
+    clearance_margin: float = 0.3
+    frame_margin: float = 0.05
+    path_samples: int = 16
+
+
+def _check_tables(raw: Mapping) -> None:
+    for key in raw:
+        if key not in ("planner", "navigator"):
+            raise ConfigError(f"planner.toml: unknown table {key!r} (known: navigator, planner)")
+
+
+def planner_config_from_table(table: Mapping) -> PlannerConfig:
+    """A :class:`PlannerConfig` from the ``[planner]`` table; unknown keys are errors."""
+    where = "planner.toml: planner"
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: must be a table")
+    known = {f.name for f in fields(PlannerConfig)}
+    kwargs: dict = {}
+    for key, value in table.items():
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(sorted(known))})")
+        if key == "ease":
+            if value not in EASES:
+                raise ConfigError(f"{where}.ease: must be one of {', '.join(EASES)}, got {value!r}")
+            kwargs[key] = value
+        elif key == "path_samples":
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{where}.path_samples: must be a positive integer, got {value!r}")
+            kwargs[key] = value
+        else:
+            kwargs[key] = number(value, f"{where}.{key}",
+                                 positive=key in ("default_speed", "max_average_speed"))
+            if kwargs[key] < 0:
+                raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
+    cfg = PlannerConfig(**kwargs)
+    if not cfg.frame_margin < 1.0:
+        raise ConfigError(f"{where}.frame_margin: must be below 1 (screen units), got {cfg.frame_margin}")
+    return cfg
+
+
+def load_planner_config(user_dir: str | Path | None = None) -> PlannerConfig:
+    """The defaults of ``planner.toml`` ``[planner]`` with the user folder's keys on top."""
+    raw = load_raw(user_dir).get("planner.toml", {})
+    _check_tables(raw)
+    return planner_config_from_table(raw.get("planner", {}))
+
+
+def ease(kind: str, s: float) -> float:
+    """The blend weight for the clamped progress ``s`` in [0, 1]."""
+    s = min(1.0, max(0.0, s))
+    if kind == "sine":
+        return 0.5 * (1.0 - math.cos(math.pi * s))
+    if kind == "smoothstep":
+        return s * s * (3.0 - 2.0 * s)
+    return s
+
+
+# ---------------------------------------------------------------------------
+# Framing space
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FramingPoint:
+    """A point of framing space: the visual properties a transition blends.
+
+    ``subjects`` in the spec's order (main first) and their ``screen`` positions
+    (normalized). Sphere (one subject): ``profile`` (rad) the camera's bearing from the
+    subject relative to its heading, ``vertical`` (rad) the elevation seen from the
+    subject, ``framed_height`` (m) the size. Torus (``pair`` = (screen-left,
+    screen-right)): ``profile`` is theta (rad), ``vertical`` is phi (rad);
+    ``framed_height`` is what theta gives (not blended). ``weight`` is the blend weight
+    that made it (1 = the shot itself).
+    """
+
+    subjects: tuple[str, ...]
+    screen: tuple[tuple[float, float], ...]
+    profile: float
+    vertical: float
+    framed_height: float
+    pair: tuple[str, str] | None = None
+    weight: float = 1.0
+
+    @property
+    def manifold(self) -> str:
+        return "sphere" if self.pair is None else "torus"
+
+    def screen_of(self, name: str) -> tuple[float, float]:
+        return self.screen[self.subjects.index(name)]
+
+
+def _turned(a0: float, a1: float, turn: int) -> float:
+    """The angle from a0 to a1 (rad): the short way (turn 0), CCW (+1) or CW (-1)."""
+    d = vec.wrap(a1 - a0)
+    if turn > 0 and d < 0.0:
+        d += 2.0 * math.pi
+    elif turn < 0 and d > 0.0:
+        d -= 2.0 * math.pi
+    return d
+
+
+def blend(p0: FramingPoint, pf: FramingPoint, w: float, turn: int = 0) -> FramingPoint:
+    """(1 - w) P0 + w Pf for every property; angles by :func:`_turned`, size in log."""
+    screen = tuple(((1.0 - w) * a[0] + w * b[0], (1.0 - w) * a[1] + w * b[1])
+                   for a, b in zip(p0.screen, pf.screen))
+    if pf.pair is None:
+        profile = p0.profile + w * _turned(p0.profile, pf.profile, turn)
+        vertical = (1.0 - w) * p0.vertical + w * pf.vertical
+    else:
+        profile = (1.0 - w) * p0.profile + w * pf.profile
+        vertical = p0.vertical + w * _turned(p0.vertical, pf.vertical, 0)
+    height = math.exp((1.0 - w) * math.log(p0.framed_height) + w * math.log(pf.framed_height))
+    return FramingPoint(pf.subjects, screen, vec.wrap(profile) if pf.pair is None else profile,
+                        vec.wrap(vertical), height, pf.pair, w)
+
+
+def _pair_alpha(camera: Camera, point: FramingPoint) -> float:
+    assert point.pair is not None
+    return screen_alpha(camera.ray(point.screen_of(point.pair[0])), camera.ray(point.screen_of(point.pair[1])))
+
+
+def _clamp_theta(theta: float, alpha: float) -> float:
+    return min(max(theta, _THETA_MARGIN), 2.0 * (math.pi - alpha) - _THETA_MARGIN)
+
+
+def realize(point: FramingPoint, spec: ShotSpec, poses: Mapping[str, Pose], camera: Camera,
+            hint: Placement | None = None) -> Placement:
+    """The placement of a framing point against the current poses (the framing core).
+
+    The point becomes a ShotSpec of the same subjects that :func:`place` solves: on the
+    sphere its profile, vertical angle and size directly; on the torus theta and phi
+    become the main subject's vantage (the profile that puts the camera at that theta)
+    and the vertical angle (pinned with a gimbal; a fixed mount fits phi to the screen).
+    """
+    if point.pair is None:
+        name = point.subjects[0]
+        s = replace(spec, subjects=(SubjectSpec(name, point.screen[0], point.profile),),
+                    framed_height=point.framed_height, elevation=point.vertical,
+                    elevation_given=True, over_shoulder=None, warnings=())
+        return place(s, poses, camera, hint)
+    left, right = point.pair
+    alpha = _pair_alpha(camera, point)
+    theta = _clamp_theta(point.profile, alpha)
+    a, b = poses[left].position, poses[right].position
+    c = toric_position(a, b, ToricCoords(alpha, theta, point.vertical))
+    main, other = point.subjects
+    m = poses[main]
+    bearing = math.atan2(c[1] - m.position[1], c[0] - m.position[0])
+    subjects = (SubjectSpec(main, point.screen_of(main), vec.wrap(bearing - m.heading)),
+                SubjectSpec(other, point.screen_of(other), None))
+    s = replace(spec, subjects=subjects, elevation=point.vertical,
+                elevation_given=not camera.mount.is_fixed, over_shoulder=None, warnings=())
+    return place(s, poses, camera, hint)
+
+
+def end_point(spec: ShotSpec, placement: Placement) -> FramingPoint:
+    """The framing point of the shot itself, as placed against the current poses."""
+    names = tuple(s.name for s in spec.subjects)
+    screen = tuple(s.screen for s in spec.subjects)
+    if placement.sphere is not None:
+        return FramingPoint(names, screen, placement.sphere.profile, placement.sphere.elevation,
+                            spec.framed_height)
+    assert placement.toric is not None
+    return FramingPoint(names, screen, placement.toric.theta, placement.toric.phi,
+                        placement.framed_height, placement.toric_pair)
+
+
+def camera_orientation(drone: Pose, camera: Camera, camera_pitch: float | None = None) -> Orientation:
+    """The camera's orientation on a drone: its heading, the mount's pitch (rad)."""
+    pitch = camera.mount.clamp_pitch(camera_pitch if camera_pitch is not None else 0.0)
+    return Orientation(drone.heading, pitch, 0.0)
+
+
+def recover(spec: ShotSpec, poses: Mapping[str, Pose], position: Vec, orientation: Orientation,
+            camera: Camera, frame_margin: float = 0.05) -> tuple[FramingPoint, list[str]]:
+    """The framing point a camera at ``position`` with ``orientation`` realises for ``spec``'s
+    subjects (the inverse of the framing core, the start of every transition).
+
+    A subject outside the frame starts from the nearest point ``frame_margin`` inside it;
+    one behind the camera (or two seen in the wrong left/right order) from the shot's own
+    screen position: the camera turns to it at once. Each substitution is a warning.
+    """
+    warnings: list[str] = []
+    names = tuple(s.name for s in spec.subjects)
+    edge = 1.0 - frame_margin
+
+    def seen(o: Orientation) -> list[tuple[float, float, float]]:
+        return [project(camera, position, o, poses[n].position) for n in names]
+
+    def framed(views: list[tuple[float, float, float]]) -> bool:
+        return all(d > 0.0 and abs(x) <= edge and abs(y) <= edge for x, y, d in views)
+
+    views = seen(orientation)
+    if not framed(views):
+        # The camera turns at once (a pan, no move) to frame the subjects as the shot does.
+        turned = _aim(camera, position, names, tuple(s.screen for s in spec.subjects), poses)
+        if framed(seen(turned)):
+            warnings.append(f"{' and '.join(repr(n) for n in names)} not all in frame at the start: the "
+                            f"camera turns at once to yaw {math.degrees(turned.yaw):.1f} deg first")
+            views = seen(turned)
+    screens = []
+    for s, (x, y, depth) in zip(spec.subjects, views):
+        if depth <= 0.0 or not (math.isfinite(x) and math.isfinite(y)):
+            warnings.append(f"{s.name!r} is behind the camera at the start: the transition starts "
+                            "from the shot's screen position (the camera turns to it at once)")
+            screens.append(s.screen)
+        elif abs(x) > edge or abs(y) > edge:
+            warnings.append(f"{s.name!r} is outside the frame at the start ({x:+.2f}, {y:+.2f}): the "
+                            "transition starts from the edge of the frame")
+            screens.append((min(edge, max(-edge, x)), min(edge, max(-edge, y))))
+        else:
+            screens.append((x, y))
+    if len(names) == 1:
+        pose = poses[names[0]]
+        coords = sphere_coords(pose.position, pose.heading, position)
+        distance = max(coords.distance, 1e-3)
+        height = camera.framed_height(distance / vec.norm(camera.ray(screens[0])))
+        return FramingPoint(names, tuple(screens), coords.profile, coords.elevation, height), warnings
+    s0, s1 = spec.subjects
+    left, right = (s0.name, s1.name) if s0.screen[0] < s1.screen[0] else (s1.name, s0.name)
+    by_name = dict(zip(names, screens))
+    if not by_name[left][0] < by_name[right][0]:
+        warnings.append(f"{left!r} and {right!r} are seen in the other left/right order at the start: "
+                        "the transition starts from the shot's screen positions")
+        by_name = {s.name: s.screen for s in spec.subjects}
+    coords = toric_coords(poses[left].position, poses[right].position, position)
+    alpha = screen_alpha(camera.ray(by_name[left]), camera.ray(by_name[right]))
+    theta = _clamp_theta(coords.theta, alpha)
+    depth = max(1e-3, views[0][2])
+    return FramingPoint(names, tuple(by_name[n] for n in names), theta, coords.phi,
+                        camera.framed_height(depth), (left, right)), warnings
+
+
+# ---------------------------------------------------------------------------
+# Safety: the nearest allowed placement
+# ---------------------------------------------------------------------------
+
+
+def _inside(lo: Vec, hi: Vec, p: Vec, tol: float = 1e-9) -> bool:
+    return all(lo[i] - tol <= p[i] <= hi[i] + tol for i in range(3))
+
+
+def _too_close(p: Vec, poses: Mapping[str, Pose], actors: Collection[str], radius: float) -> list[str]:
+    return [n for n in actors if n in poses and math.dist(p, poses[n].position) < radius - 1e-9]
+
+
+def _aim(camera: Camera, position: Vec, names: tuple[str, ...], screens: tuple[tuple[float, float], ...],
+         poses: Mapping[str, Pose]) -> Orientation:
+    """A roll-free orientation from ``position`` that puts the subjects (their midpoint,
+    for two) at the given screen positions (their mean)."""
+    ps = [poses[n].position for n in names]
+    target = tuple(sum(p[i] for p in ps) / len(ps) for i in range(3))
+    screen = (sum(s[0] for s in screens) / len(ps), sum(s[1] for s in screens) / len(ps))
+    mount = camera.mount
+    aim = None if mount.is_fixed else rollfree_aim(camera, position, target, screen)
+    if aim is None or not mount.allows(aim[1]):
+        wanted = aim[1] if aim is not None else (-0.5 * math.pi if target[2] < position[2] else 0.5 * math.pi)
+        aim = rollfree_aim(camera, position, target, screen, pitch=mount.clamp_pitch(wanted))
+    assert aim is not None
+    return Orientation(aim[0], aim[1], 0.0)
+
+
+def placement_at(position: Vec, orientation: Orientation, point: FramingPoint,
+                 poses: Mapping[str, Pose], camera: Camera, warnings: tuple[str, ...] = ()) -> Placement:
+    """A Placement for a camera pose chosen by hand: what it frames, and how far off."""
+    screen, depth, distances = {}, {}, {}
+    residual = 0.0
+    for name in point.subjects:
+        target = poses[name].position
+        x, y, d = project(camera, position, orientation, target)
+        screen[name], depth[name] = (x, y), d
+        distances[name] = math.dist(position, target)
+        want = point.screen_of(name)
+        residual = max(residual, math.hypot(x - want[0], y - want[1]) if d > 0 else math.inf)
+    main = point.subjects[0]
+    sphere = toric = None
+    if point.pair is None:
+        sphere = sphere_coords(poses[main].position, poses[main].heading, position)
+        elevation = sphere.elevation
+    else:
+        toric = toric_coords(poses[point.pair[0]].position, poses[point.pair[1]].position, position)
+        elevation = toric.phi
+    return Placement(position=position, orientation=orientation, exact_orientation=orientation,
+                     screen=screen, depth=depth, residual=residual,
+                     framed_height=camera.framed_height(depth[main]) if depth[main] > 0 else math.inf,
+                     elevation=elevation, sphere=sphere, toric=toric,
+                     toric_pair=point.pair, warnings=warnings, distances=distances)
+
+
+def clear_position(position: Vec, poses: Mapping[str, Pose], actors: Collection[str], radius: float,
+                   arena: ArenaConfig) -> Vec:
+    """The nearest point to ``position`` inside the geofence and outside every actor's
+    ``radius``: clamped into the geofence, then pushed out radially from the actor's eye
+    point; against a wall, out along the wall (the coordinates the wall fixed are kept).
+    A few rounds, for two actors near each other."""
+    lo, hi = geofence_bounds(arena)
+
+    def clamp(p: Vec) -> Vec:
+        return tuple(min(hi[i], max(lo[i], p[i])) for i in range(3))  # type: ignore[return-value]
+
+    p = clamp(position)
+    for _ in range(8):
+        close = _too_close(p, poses, actors, radius)
+        if not close:
+            break
+        for name in close:
+            c = poses[name].position
+            d = vec.sub(p, c)
+            if vec.norm(d) < 1e-9:
+                d = (1e-9, 0.0, 0.0)
+            r = radius + 1e-6
+            pushed = clamp(vec.add(c, vec.scale(d, r / vec.norm(d))))
+            if math.dist(pushed, c) < r:
+                # A wall stops the radial push: keep what the wall fixed, move along it.
+                fixed = [i for i in range(3) if pushed[i] in (lo[i], hi[i])]
+                free = [i for i in range(3) if i not in fixed]
+                dd = list(vec.sub(pushed, c))
+                left = r * r - sum(dd[i] ** 2 for i in fixed)
+                norm_free = math.sqrt(sum(dd[i] ** 2 for i in free))
+                if left > 0.0 and free:
+                    if norm_free < 1e-9:
+                        dd[free[0]], norm_free = 1e-9, 1e-9
+                    for i in free:
+                        dd[i] *= math.sqrt(left) / norm_free
+                pushed = clamp(vec.add(c, tuple(dd)))  # type: ignore[arg-type]
+            p = pushed
+    return p
+
+
+def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: Mapping[str, Pose],
+             camera: Camera, arena: ArenaConfig, cfg: PlannerConfig, actors: Collection[str],
+             hint: Placement | None) -> tuple[Placement, list[str]]:
+    """The nearest allowed placement to ``placement`` (module docstring), and why it moved."""
+    radius = arena.actor_radius + cfg.clearance_margin
+    lo, hi = geofence_bounds(arena)
+    warnings: list[str] = []
+    everyone = set(actors) | set(point.subjects)
+
+    def ok(p: Placement) -> bool:
+        return _inside(lo, hi, p.position) and not _too_close(p.position, poses, everyone, radius)
+
+    if ok(placement):
+        return placement, warnings
+    current = placement
+    if point.pair is None:
+        name = point.subjects[0]
+        target = poses[name].position
+        d = math.dist(current.position, target)
+        if d < radius:
+            grown = replace(point, framed_height=point.framed_height * radius / max(d, 1e-6) * (1.0 + 1e-9))
+            current = realize(grown, spec, poses, camera, hint)
+            warnings.append(f"{spec.size.value} of {name!r} puts the camera {d:.2f} m from it, inside the "
+                            f"{arena.actor_radius:.2f} m safety radius: camera moved out to "
+                            f"{math.dist(current.position, target):.2f} m along its ray (framed "
+                            f"{grown.framed_height:.2f} m high instead of {point.framed_height:.2f} m)")
+            point = grown
+        if not _inside(lo, hi, current.position):
+            ray = vec.sub(current.position, target)
+            dist = vec.norm(ray)
+            u = vec.scale(ray, 1.0 / dist)
+            reach = dist
+            for i in range(3):
+                if u[i] > 1e-12:
+                    reach = min(reach, (hi[i] - target[i]) / u[i])
+                elif u[i] < -1e-12:
+                    reach = min(reach, (lo[i] - target[i]) / u[i])
+            if radius <= reach < dist:
+                shrunk = replace(point, framed_height=point.framed_height * reach / dist * (1.0 - 1e-6))
+                candidate = realize(shrunk, spec, poses, camera, hint)
+                if ok(candidate):
+                    warnings.append(f"the camera would leave the geofence: moved in along its ray to "
+                                    f"{math.dist(candidate.position, target):.2f} m from {name!r} "
+                                    f"(framed {shrunk.framed_height:.2f} m high)")
+                    current = candidate
+    else:
+        toric = current.toric
+        assert toric is not None
+        left, right = point.pair
+        a, b = poses[left].position, poses[right].position
+        length = math.dist(a, b)
+        alpha = toric.alpha
+        k = radius * math.sin(alpha) / length
+        if k < 1.0 and math.asin(k) <= 0.5 * (math.pi - alpha):
+            beta_lo, beta_hi = math.asin(k) + 1e-6, math.pi - alpha - math.asin(k) - 1e-6
+            beta = min(beta_hi, max(beta_lo, toric.beta))
+            if abs(beta - toric.beta) > 1e-12:
+                moved = replace(point, profile=2.0 * beta, vertical=toric.phi)
+                candidate = realize(moved, spec, poses, camera, hint)
+                warnings.append(
+                    f"the camera would be {min(current.distances.values()):.2f} m from an actor: moved "
+                    f"along the torus of {left!r} and {right!r} (theta {math.degrees(toric.theta):.1f} -> "
+                    f"{math.degrees(2 * beta):.1f} deg), keeping the screen positions")
+                current = candidate
+        # Outside the geofence the torus offers no continuous way in (its far side can be
+        # metres beyond a wall): the clamp below is continuous, and re-aims the camera.
+    if not ok(current):
+        position = clear_position(current.position, poses, everyone, radius, arena)
+        orientation = _aim(camera, position, point.subjects, point.screen, poses)
+        close = _too_close(current.position, poses, everyone, radius)
+        why = (f"inside the safety radius of {', '.join(repr(n) for n in sorted(close))}" if close
+               else "outside the geofence")
+        warnings.append(f"no placement of the shot is allowed here (the camera would be {why}): camera "
+                        f"at ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}) instead, aimed at the "
+                        "subjects; the composition is degraded")
+        current = placement_at(position, orientation, point, poses, camera, current.warnings)
+    return current, warnings
+
+
+# ---------------------------------------------------------------------------
+# Transitions
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One planned transition: from ``start`` (the framing the drone had at t0) to ``spec``.
+
+    ``t0``/``tf`` (s); ``length`` (m) the estimated path length that set tf. Linear mode
+    also keeps the world poses it interpolates between (``start_position`` and
+    ``end_position``, m; ``start_orientation``/``end_orientation``). ``actors`` are the
+    bodies the goals keep clear of; ``turn`` the direction angles blend in (0 short way,
+    +1 counter-clockwise, -1 clockwise); ``warnings`` what planning substituted.
+    """
+
+    spec: ShotSpec
+    mode: str
+    t0: float
+    tf: float
+    start: FramingPoint
+    start_position: Vec
+    start_orientation: Orientation
+    end_position: Vec
+    end_orientation: Orientation
+    length: float
+    ease: str
+    actors: tuple[str, ...]
+    turn: int = 0
+    warnings: tuple[str, ...] = ()
+
+    def progress(self, t: float) -> float:
+        """Clamped (t - t0) / (tf - t0): 0 before the start, 1 from tf on."""
+        if self.tf <= self.t0:
+            return 1.0
+        return min(1.0, max(0.0, (t - self.t0) / (self.tf - self.t0)))
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    """The goal at one tick: ``goal`` (its ``framing`` is the FramingPoint it realises),
+    ``progress`` in [0, 1], the allowed ``placement`` and what was substituted."""
+
+    goal: CameraGoal
+    progress: float
+    placement: Placement
+    warnings: tuple[str, ...] = ()
+
+
+def _poses(spec: ShotSpec, world: WorldState) -> Mapping[str, Pose]:
+    for s in spec.subjects:
+        if s.name not in world.bodies:
+            known = ", ".join(sorted(world.bodies)) or "none"
+            raise PlannerError(f"no pose for subject {s.name!r} of {spec.text or 'the shot'!r} "
+                               f"(poses known: {known})")
+    return world.bodies
+
+
+def _lerp(a: Vec, b: Vec, w: float) -> Vec:
+    return (a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]))
+
+
+def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[str, Pose], camera: Camera,
+                 arena: ArenaConfig, cfg: PlannerConfig) -> tuple[Placement, list[str]]:
+    """The baseline: world position and yaw/pitch straight from the start pose to the end."""
+    p = _lerp(tr.start_position, tr.end_position, w)
+    o0, o1 = tr.start_orientation, tr.end_orientation
+    o = Orientation(vec.wrap(o0.yaw + w * _turned(o0.yaw, o1.yaw, 0)),
+                    camera.mount.clamp_pitch(o0.pitch + w * (o1.pitch - o0.pitch)), 0.0)
+    radius = arena.actor_radius + cfg.clearance_margin
+    safe = clear_position(p, poses, set(tr.actors) | set(point.subjects), radius, arena)
+    warnings = []
+    if math.dist(safe, p) > 1e-9:
+        warnings.append(f"the straight line passes ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}), inside a safety "
+                        "radius or outside the geofence: pushed out")
+    return placement_at(safe, o, point, poses, camera), warnings
+
+
+def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
+          arena: ArenaConfig, hint: Placement | None) -> tuple[Placement, FramingPoint, float, list[str]]:
+    final = place(tr.spec, poses, camera, hint)
+    pf = end_point(tr.spec, final)
+    s = tr.progress(t)
+    w = ease(tr.ease, s)
+    if s >= 1.0:
+        placement, point, warnings = final, pf, list(final.warnings)
+    elif tr.mode == "linear":
+        point = replace(pf, weight=w)
+        placement, warnings = _linear_goal(tr, w, point, poses, camera, arena, cfg)
+    else:
+        point = blend(tr.start, pf, w, tr.turn)
+        placement = realize(point, tr.spec, poses, camera, hint)
+        warnings = list(placement.warnings)
+    placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, hint)
+    return placement, point, s, warnings + more
+
+
+def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Camera, t0: float,
+                    cfg: PlannerConfig, arena: ArenaConfig, *, mode: str = "framing",
+                    camera_pitch: float | None = None, actors: Collection[str] | None = None,
+                    turn: int = 0) -> Transition:
+    """Plan the move from the drone's current framing to ``spec``, starting at ``t0`` (s).
+
+    ``drone`` is the drone's pose now (its heading is the camera's yaw); ``camera_pitch``
+    (rad) the gimbal's pitch now (a fixed mount has its own). ``actors``: every body the
+    goals must keep clear of (default: the shot's subjects). ``turn``: 0 blends angles the
+    short way round, +1 / -1 counter-clockwise / clockwise round the subject.
+
+    tf = t0 + the sentence's duration; else the path length in framing space (sampled
+    against the poses at t0, including the step from the drone to the start) over the
+    sentence's speed or ``cfg.default_speed``; at least ``cfg.min_duration``, and long
+    enough that the average speed stays under ``cfg.max_average_speed`` (warned). A cut
+    (``spec.transition`` = cut) has tf = t0: the goal is the shot at once.
+    """
+    if mode not in MODES:
+        raise PlannerError(f"transition mode must be one of {', '.join(MODES)}, not {mode!r}")
+    if turn not in (-1, 0, 1):
+        raise PlannerError(f"turn must be -1, 0 or +1, not {turn!r}")
+    poses = _poses(spec, world)
+    orientation = camera_orientation(drone, camera, camera_pitch)
+    start, warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin)
+    final = place(spec, poses, camera)
+    names = tuple(actors) if actors is not None else tuple(s.name for s in spec.subjects)
+    draft = Transition(spec, mode, t0, t0 + 1.0, start, drone.position, orientation, final.position,
+                       final.orientation, 0.0, cfg.ease, names, turn)
+    if mode == "linear":
+        allowed, _ = _allowed(final, end_point(spec, final), spec, poses, camera, arena, cfg, names, None)
+        draft = replace(draft, end_position=allowed.position, end_orientation=allowed.orientation)
+    if spec.transition is Cut.CUT:
+        return replace(draft, tf=t0, warnings=tuple(warnings))
+    # Path length: sample the move (the ease does not change the path, only its timing).
+    n = cfg.path_samples
+    length, last, hint = 0.0, drone.position, None
+    for i in range(n + 1):
+        tick = t0 + (i / n)
+        p, _, _, _ = _tick(replace(draft, ease="linear"), poses, tick, camera, cfg, arena, hint)
+        length += math.dist(last, p.position)
+        last, hint = p.position, p
+    if spec.duration_s is not None:
+        duration = spec.duration_s
+    else:
+        duration = length / (spec.speed_mps or cfg.default_speed)
+    if duration < cfg.min_duration:
+        duration = cfg.min_duration
+    if length / duration > cfg.max_average_speed:
+        slow = length / cfg.max_average_speed
+        asked = (f"{spec.duration_s:g} s" if spec.duration_s is not None else
+                 f"{spec.speed_mps or cfg.default_speed:g} m/s")
+        warnings.append(f"the move is {length:.2f} m long: {asked} would average "
+                        f"{length / duration:.2f} m/s, above the {cfg.max_average_speed:.2f} m/s allowed; "
+                        f"it takes {slow:.1f} s instead")
+        duration = slow
+    return replace(draft, tf=t0 + duration, length=length, warnings=tuple(warnings))
+
+
+def goal_at(tr: Transition, world: WorldState, t: float, camera: Camera, cfg: PlannerConfig,
+            arena: ArenaConfig, hint: Placement | None = None) -> PlannerOutput:
+    """The camera goal at time ``t`` (s) against the actors' current poses in ``world``.
+
+    ``hint``: the previous tick's ``PlannerOutput.placement`` (speeds up the torus fit).
+    Before t0 the goal is the start framing; after tf the shot held, tracking the actors.
+    Raises :class:`PlannerError` when a subject has no pose.
+    """
+    poses = _poses(tr.spec, world)
+    try:
+        placement, point, s, warnings = _tick(tr, poses, t, camera, cfg, arena, hint)
+    except PlacementError as exc:
+        raise PlannerError(str(exc)) from None
+    o = placement.orientation
+    goal = CameraGoal(t, placement.position, o.yaw, o.pitch, framing=point)
+    return PlannerOutput(goal, s, placement, tuple(warnings))
