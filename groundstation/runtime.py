@@ -221,6 +221,7 @@ class DroneLoop:
         self.stream_fault: str | None = None
         self.hint: Any = None
         self.failure: str | None = None
+        self._restarting = False
 
     # -- commands -----------------------------------------------------------------
 
@@ -325,7 +326,8 @@ class DroneLoop:
             raise RuntimeError(f"{self.name}: no fresh mocap of {', '.join(missing)}")
         from groundstation.planner import plan_transition
         tr = plan_transition(spec, world, pose, self.camera, t, st.planner_config, st.config.arena,
-                             mode=st.interpolation)
+                             mode=st.interpolation, actors=st.actor_names(world),
+                             camera_pitch=self.last_goal.camera_pitch if self.last_goal is not None else None)
         self.spec, self.transition, self.sentence = spec, tr, sentence
         self.hold_at = None
         self.warnings = tuple(spec.warnings)
@@ -373,11 +375,37 @@ class DroneLoop:
                     self.last_setpoint = setpoint
                 if goal is not None:
                     self.last_goal = goal
+        elif self.phase == "flying" and self.stream_fault is not None and decision == "fly" \
+                and status.link_ok and not self._restarting:
+            self._restarting = True
+            asyncio.get_running_loop().create_task(self._restart_stream())
         elif self.phase == "landing" and not status.armed:
             self.phase = "ground"
             self.estimator, self.nav_state, self.last_command = None, None, None
             st.event(self.name, "info", "landed and disarmed")
         self._publish(t, world, pose, status, setpoint, goal, command)
+
+    async def _restart_stream(self) -> None:
+        """After the driver stopped the stream (a stall: it is holding), open a new one and
+        fly on from the present estimate; the autopilot held level meanwhile."""
+        st = self.station
+        try:
+            fault = self.stream_fault
+            await self.close_stream()
+            await st.clock.sleep(3.0 / st.cfg.rate_hz)
+            if self.phase != "flying":
+                return
+            self.stream = self.vehicle.attitude_stream(st.cfg.rate_hz * st.clock.speed, slack=st.stream_slack,
+                                                       on_stop=self._on_stream_stop)
+            await self.stream.__aenter__()
+            self.stream_fault = None
+            self.last_command = None
+            st.event(self.name, "warning", f"setpoint stream resumed after: {fault}")
+        except Exception as exc:  # noqa: BLE001
+            st.event(self.name, "error", f"could not resume the setpoint stream: {exc}: landing")
+            await self._safe_land()
+        finally:
+            self._restarting = False
 
     def _hover_thrust(self) -> float | None:
         if not self.control_config.thrust_mode:
@@ -421,7 +449,8 @@ class DroneLoop:
         if self.nav_state is None:
             est = self.estimator.state()
             self.nav_state = initial_state(est.position, est.velocity, t)
-        nav = navigate(self.nav_state, out.goal, world, t, st.navigator_config, st.config.arena, st.actor_radius)
+        nav = navigate(self.nav_state, out.goal, world, t, st.navigator_config, st.config.arena, st.actor_radius,
+                       actors=st.actor_names(world))
         self.nav_state = nav.state
         return nav.setpoint, nav.accel, out.goal
 
@@ -429,9 +458,16 @@ class DroneLoop:
                  goal: Any, command: AttitudeCommand | None) -> None:
         st = self.station
         err, inside, screen, targets = None, None, {}, {}
+        goal_now = goal if goal is not None else self.last_goal
         if self.spec is not None and pose is not None:
-            targets = {s.name: tuple(s.screen) for s in self.spec.subjects}
-            position, orientation = camera_pose(pose, self.camera, goal.camera_pitch if goal is not None else None)
+            # where the shot wants each subject now: the transition's blend, else the shot
+            point = getattr(goal_now, "framing", None)
+            if point is not None and hasattr(point, "screen_of"):
+                targets = {n: tuple(point.screen_of(n)) for n in point.subjects}
+            else:
+                targets = {s.name: tuple(s.screen) for s in self.spec.subjects}
+            position, orientation = camera_pose(pose, self.camera,
+                                                goal_now.camera_pitch if goal_now is not None else None)
             err, inside, screen = framing_of(self.camera, position, orientation, world.bodies, targets)
         sp = self.last_setpoint
         dist = math.dist(pose.position, sp.position) if (pose is not None and sp is not None) else None
@@ -628,6 +664,8 @@ class Runtime:
             self.event(d.name, "info", f"record {args[0]}")
             return f"{d.name}: recording {'started' if d.recording else 'stopped'}", ()
         if name == "kill":
+            if args != ("confirm",):
+                raise RuntimeError(f"{d.name}: kill stops the motors in the air: type 'kill confirm' to do it")
             await d.close_stream()
             await d.vehicle.disarm(force=True)
             d.phase = "ground"
@@ -700,6 +738,12 @@ class Runtime:
     def world(self, t: float) -> WorldState:
         return self.tracker.state(t)
 
+    def station_frame(self, frame: PoseFrame) -> PoseFrame:
+        """A frame stamped on the monotonic clock (NatNet receive time, zenoh's local time)
+        restamped in station time, frame and poses alike."""
+        f = self.clock.from_monotonic
+        return PoseFrame(f(frame.t), {n: replace(p, t=f(p.t)) for n, p in frame.bodies.items()})
+
     def feed(self, frame: PoseFrame) -> None:
         """A mocap frame whose ``t`` is already station time."""
         self.tracker.update(frame)
@@ -712,14 +756,14 @@ class Runtime:
             host, _, port = url[len("natnet://"):].partition(":")
             async with NatNetClient(host or "127.0.0.1", int(port) if port else 1510, timeout_s=5.0) as client:
                 async for frame in client.frames():
-                    self.feed(PoseFrame(self.clock.from_monotonic(frame.t), frame.bodies))
+                    self.feed(self.station_frame(frame))
         elif url == "zenoh" or url.startswith("zenoh:"):
             from mocap.zenoh import PoseSubscriber, load_zenoh_config, open_session
             session = open_session(load_zenoh_config(self.config_dir))
             try:
                 async with PoseSubscriber(session) as sub:
                     async for frame in sub.frames():
-                        self.feed(PoseFrame(self.clock.from_monotonic(frame.t), frame.bodies))
+                        self.feed(self.station_frame(frame))
             finally:
                 session.close()
         elif url.startswith("replay:"):
@@ -780,7 +824,17 @@ class Runtime:
                 log.exception("tick failed")
             next_t += period
 
+    def warm_up(self) -> None:
+        """Build the PSL parser and touch the planner once, so the first sentence typed in
+        flight does not stall the loop (lark builds its tables on first use)."""
+        try:
+            parse("MS on A")
+        except PSLError:  # pragma: no cover - the grammar's own test covers this
+            pass
+
     async def start(self) -> None:
+        self.warm_up()
+        gc.collect()
         gc.freeze()  # the loop's objects are long-lived; keep GC pauses out of the ticks
         for d in self.drone_loops.values():
             self.tasks.append(asyncio.get_running_loop().create_task(self.run_drone(d), name=f"tick-{d.name}"))

@@ -34,6 +34,13 @@ from groundstation.telemetry import Telemetry
 READY_TIMEOUT_S = 20.0
 
 
+def stream_slack(rate_hz: float, speed: float) -> float:
+    """The driver's stream watchdog in periods: 4 (100 ms at 50 Hz) as in flight, but never
+    under 80 wall ms, so that at --speed N a scheduling hiccup of this process is not
+    mistaken for a dead producer (the watchdog then allows 80 x N scene ms)."""
+    return max(4.0, 0.08 * rate_hz * speed - 1.0)
+
+
 # --------------------------------------------------------------------------- summary
 
 
@@ -181,7 +188,7 @@ class Simulation:
         config = load_config(self.config_dir)
         self.runtime = await connect_station(
             cfg, config, self.clock, {d.name: d.vehicle for d in drones}, config_dir=self.config_dir,
-            log_path=self.log_path, interpolation=self.interpolation, stream_slack=4.0,
+            log_path=self.log_path, interpolation=self.interpolation, stream_slack=stream_slack(cfg.rate_hz, self.speed),
             meta={"command": "sim", "scenario": self.scenario.name, "speed": self.speed, "seed": self.seed})
         rt = self.runtime
         self.collector = Collector(tuple(config.arena.size), config.arena.actor_radius, cfg.rate_hz)
