@@ -146,7 +146,8 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
     ui.add_css("""
       .gs-panel { border: 1px solid #ccc; border-radius: 6px; padding: 6px; background: #fafafa; }
       .gs-title { font-weight: 600; font-size: 0.85rem; color: #444; }
-      .gs-kv td { padding: 0 6px; font-size: 0.8rem; white-space: nowrap; }
+      .gs-kv td { padding: 0 6px; font-size: 0.78rem; line-height: 1.1rem; white-space: nowrap; max-width: 180px;
+                   overflow: hidden; text-overflow: ellipsis; }
       .gs-plot { display: block; border: 1px solid #ddd; background: white; }
     """)
     pump = FramePump(station)
@@ -177,7 +178,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
             with sc.group() as g:
                 sc.cylinder(0.18, 0.22, h - 0.15).rotate(math.pi / 2, 0, 0).move(0, 0, (h - 0.15) / 2).material("#5c6bc0")
                 sc.sphere(0.12).move(0, 0, h).material("#ffcc80")
-                sc.box(0.12, 0.06, 0.04).move(0.13, 0, h).material("#3e2723")  # the nose: where A faces
+                sc.box(0.06, 0.04, 0.04).move(0.12, 0, h - 0.01).material("#e0a060")  # the nose: where A faces
                 if which == "overview":
                     r = scene0.actor_radius
                     sc.ring(r - 0.02, r, 48).move(0, 0, 0.01).material("#e53935", 0.6)
@@ -267,26 +268,25 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                                     background_color="#f4f4f4", fps=20).style(f"width:{SCENE_WIDTH}px;height:330px")
                 with overview:
                     add_world(overview, "overview")
-                overview.move_camera(0.0, -1.3 * max(arena[0], arena[1]) - 2, 1.1 * max(arena[0], arena[1]),
+                overview.move_camera(0.0, -0.95 * max(arena[0], arena[1]) - 1, 0.75 * max(arena[0], arena[1]),
                                      0, 0, 0.5, duration=0)
             with ui.row().classes("no-wrap gap-2 items-start"):
                 # Panel 3: the monitor
-                with ui.column().classes("gs-panel gap-1").props('data-gs="monitor"'):
+                with ui.column().classes("gs-panel gap-0 w-72").props('data-gs="monitor"'):
                     ui.label("Monitor").classes("gs-title")
                     rows = [("mode", "mode"), ("armed", "armed"), ("safety", "safety"), ("battery", "battery"),
                             ("distance_to_setpoint", "to setpoint"), ("orientation", "yaw/pitch/roll"),
                             ("framing_error", "framing error"), ("in_frame", "in frame"), ("jitter_ms", "jitter"),
                             ("deadline_misses", "deadline misses"), ("shot", "shot"), ("link", "links"),
                             ("camera", "camera"), ("recording", "recording")]
-                    pairs = [rows[i:i + 2] for i in range(0, len(rows), 2)]
                     ui.html("<table class='gs-kv'>" + "".join(
-                        "<tr>" + "".join(f"<td class='text-grey-8'>{label}</td><td id='gs-m-{key}'>-</td>"
-                                         for key, label in pair) + "</tr>" for pair in pairs) + "</table>")
+                        f"<tr><td class='text-grey-8'>{label}</td><td id='gs-m-{key}'>-</td></tr>"
+                        for key, label in rows) + "</table>")
                     plots = [("distance_to_setpoint", "distance to setpoint (m)"), ("battery", "battery (%)"),
                              ("orientation", "yaw / pitch / roll (°)"), ("framing_error", "framing error"),
                              ("jitter_ms", "jitter (ms)")]
                     ui.html("".join(f"<div class='text-xs text-grey-8'>{label}</div>"
-                                    f"<canvas class='gs-plot' id='gs-plot-{key}' width='270' height='30'></canvas>"
+                                    f"<canvas class='gs-plot' id='gs-plot-{key}' width='262' height='30'></canvas>"
                                     for key, label in plots))
                 # Panel 4: the basic controls
                 with ui.column().classes("gs-panel gap-1 w-56").props('data-gs="controls"'):
