@@ -109,7 +109,8 @@ class Autopilot:
         self.compid = 1
         self.dt = 1.0 / cfg.physics_rate_hz
         self.quad = Quad(cfg.physics, cfg.home, cfg.home_yaw, cfg.seed)
-        self.t = 0.0
+        self.t = 0.0  # s, the autopilot's time: the last step's or the last message's
+        self.physics_t = 0.0  # s, how far the airframe has been stepped
         self.params: dict[str, float] = dict(self.default_params)
         for k, v in cfg.params.items():
             self.params[k] = v
@@ -440,8 +441,11 @@ class Autopilot:
     def advance(self, now: float) -> list:
         """Run the fixed-step loop up to ``now`` (simulated s); return what is due to send."""
         out: list = []
-        while self.t + self.dt <= now + 1e-9:
-            self.t += self.dt
+        while self.physics_t + self.dt <= now + 1e-9:
+            # The physics keeps its own clock: handle() moves self.t to a message's time,
+            # and stepping from there would skip up to a step per message received.
+            self.physics_t += self.dt
+            self.t = max(self.t, self.physics_t)
             dt = self.dt
             if self.armed:
                 self.demand = self.control(dt, out)
