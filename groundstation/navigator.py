@@ -1,0 +1,448 @@
+"""The navigator: steering behaviours from the planner's moving goal to a safe setpoint
+(paper, section 4.3; Reynolds 1999; TECHNICAL_NOTES 5).
+
+The paper's four-stage loop, once per tick, as a pure function of the previous
+:class:`NavigatorState` and time:
+
+1. velocities: the goal's from its finite difference (low-passed, ``goal_velocity_tau``);
+   the actors' from the tracker (``WorldState.velocities``);
+2. the goal: the planner's :class:`CameraGoal` for now;
+3. steering: *arrive* at the goal pursued ``lookahead`` ahead (speed min(max_speed,
+   sqrt(2 a_b d), max_speed d / slowing_radius) plus the goal's velocity as
+   feed-forward), then, with priority over it, *avoid* every actor, static obstacle and
+   geofence wall: a barrier on the velocity towards each of them, at most the u
+   with u dt + u^2 / (2 a_b) = h for a gap h to its boundary, so the drone can always
+   brake in time (a_b = ``brake_fraction`` x ``max_accel``; the rest is reserve for several
+   barriers at once). The desired velocity is projected (Dykstra's alternating
+   projections) onto the barriers, the speed limit and the velocities reachable within
+   ``max_accel`` this tick;
+4. the setpoint: position, velocity and course (where the camera must look: the goal's
+   yaw, corrected for how far the drone lags behind the goal so the subjects stay where
+   the goal put them).
+
+The state is the reference the controller tracks (a point mass that obeys the limits),
+seeded by :func:`initial_state` from the tracker; re-seed it after a cut or a landing.
+A gap h never crosses zero: the displacement towards a boundary is at most h (the
+distance to a convex obstacle grows at least as fast as its normal component), and
+speed and acceleration never exceed their limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Collection, Mapping
+
+from groundstation.config import ArenaConfig, ConfigError, load_raw, number
+from groundstation.safety import geofence_bounds
+from groundstation.types import CameraGoal, NavSetpoint, Vec3, WorldState
+
+_ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+# ---------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Box:
+    """A static obstacle: an axis-aligned box, low and high corners (m, world ENU)."""
+
+    low: Vec3
+    high: Vec3
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """``[navigator]`` of ``config/planner.toml`` (m, s, m/s, m/s^2)."""
+
+    max_speed: float = 1.0
+    max_accel: float = 1.5
+    brake_fraction: float = 0.5
+    slowing_radius: float = 1.0
+    lookahead: float = 0.5
+    goal_velocity_tau: float = 0.2
+    clearance_margin: float = 0.05
+    max_dt: float = 0.2
+    actor_speed: float = 0.8
+    obstacles: tuple[Box, ...] = ()
+
+    @property
+    def brake_accel(self) -> float:
+        return self.brake_fraction * self.max_accel
+
+
+def _vec3(value, where: str) -> Vec3:
+    if not isinstance(value, list) or len(value) != 3:
+        raise ConfigError(f"{where}: must be [x, y, z] in metres, got {value!r}")
+    return tuple(number(v, where) for v in value)  # type: ignore[return-value]
+
+
+def navigator_config_from_table(table: Mapping) -> NavigatorConfig:
+    """A :class:`NavigatorConfig` from the ``[navigator]`` table; unknown keys are errors."""
+    where = "planner.toml: navigator"
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: must be a table")
+    known = {f.name for f in fields(NavigatorConfig)}
+    kwargs: dict = {}
+    for key, value in table.items():
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(sorted(known))})")
+        if key == "obstacles":
+            if not isinstance(value, list):
+                raise ConfigError(f"{where}.obstacles: must be a list of {{ min = [x, y, z], max = [x, y, z] }}")
+            boxes = []
+            for i, item in enumerate(value):
+                w = f"{where}.obstacles[{i}]"
+                if not isinstance(item, Mapping) or set(item) != {"min", "max"}:
+                    raise ConfigError(f"{w}: must be {{ min = [x, y, z], max = [x, y, z] }}, got {item!r}")
+                low, high = _vec3(item["min"], f"{w}.min"), _vec3(item["max"], f"{w}.max")
+                if any(low[k] > high[k] for k in range(3)):
+                    raise ConfigError(f"{w}: min {list(low)} is above max {list(high)}")
+                boxes.append(Box(low, high))
+            kwargs[key] = tuple(boxes)
+            continue
+        zero_ok = key in ("clearance_margin", "actor_speed")
+        kwargs[key] = number(value, f"{where}.{key}", positive=not zero_ok)
+        if zero_ok and kwargs[key] < 0:
+            raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
+    cfg = NavigatorConfig(**kwargs)
+    if not cfg.brake_fraction <= 1.0:
+        raise ConfigError(f"{where}.brake_fraction: must be in (0, 1], got {cfg.brake_fraction}")
+    return cfg
+
+
+def load_navigator_config(user_dir: str | Path | None = None) -> NavigatorConfig:
+    """The defaults of ``planner.toml`` ``[navigator]`` with the user folder's keys on top."""
+    raw = load_raw(user_dir).get("planner.toml", {})
+    for key in raw:
+        if key not in ("planner", "navigator"):
+            raise ConfigError(f"planner.toml: unknown table {key!r} (known: navigator, planner)")
+    return navigator_config_from_table(raw.get("navigator", {}))
+
+
+# ---------------------------------------------------------------------------
+# State and output
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class NavigatorState:
+    """The reference at time ``t`` (s): position (m), velocity (m/s); the last goal
+    position (m) and its filtered velocity (m/s), for the goal's finite difference."""
+
+    t: float
+    position: Vec3
+    velocity: Vec3 = _ZERO
+    goal_position: Vec3 | None = None
+    goal_velocity: Vec3 = _ZERO
+
+
+@dataclass(frozen=True)
+class NavOutput:
+    """One tick: the setpoint, the feed-forward acceleration (m/s^2) that made it, the
+    new state and what went wrong (a barrier that could not be met, a stalled loop)."""
+
+    setpoint: NavSetpoint
+    accel: Vec3
+    state: NavigatorState
+    warnings: tuple[str, ...] = ()
+
+
+def initial_state(position: Vec3, velocity: Vec3, t: float) -> NavigatorState:
+    """A state seeded from the tracker: the drone's position (m) and velocity (m/s) at t (s)."""
+    return NavigatorState(float(t), tuple(map(float, position)), tuple(map(float, velocity)))  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------------
+# Vector helpers (3-tuples, as in framing.vec, plus the few this module needs)
+# ---------------------------------------------------------------------------
+
+
+def _add(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _sub(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _scale(a: Vec3, k: float) -> Vec3:
+    return (a[0] * k, a[1] * k, a[2] * k)
+
+
+def _dot(a: Vec3, b: Vec3) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _norm(a: Vec3) -> float:
+    return math.sqrt(_dot(a, a))
+
+
+def _truncate(a: Vec3, limit: float) -> Vec3:
+    n = _norm(a)
+    return a if n <= limit else _scale(a, limit / n)
+
+
+def _ball(v: Vec3, centre: Vec3, radius: float) -> Vec3:
+    return _add(centre, _truncate(_sub(v, centre), radius))
+
+
+# ---------------------------------------------------------------------------
+# Barriers
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Barrier:
+    """Velocity constraint v . normal >= bound (m/s): ``normal`` (unit) points from the
+    obstacle to the drone; ``gap`` (m) the distance to its boundary; ``name`` for warnings."""
+
+    normal: Vec3
+    bound: float
+    gap: float
+    name: str
+
+
+def _approach_limit(gap: float, brake: float, dt: float) -> float:
+    """Largest speed u (m/s) towards a boundary ``gap`` m away that can still stop at it
+    after this tick: u dt + u^2 / (2 a_b) = gap. Exact for the discrete steps (the next
+    tick's limit is at most a_b dt lower), about sqrt(2 a_b gap) far away, gap / dt near."""
+    gap = max(0.0, gap - 1e-6)  # a micrometre short of the boundary: rounding stays outside
+    return brake * (math.sqrt(dt * dt + 2.0 * gap / brake) - dt)
+
+
+def actor_reserve(speed: float, cfg: NavigatorConfig) -> float:
+    """Distance (m) kept on top of an actor's radius: a walking actor can turn towards the
+    drone at any moment (the braking distance of its ``speed``, m/s, at the planned
+    deceleration), and a still one can set off at ``cfg.actor_speed`` (matched with the
+    whole ``max_accel``)."""
+    return max(speed * speed / (2.0 * cfg.brake_accel), cfg.actor_speed ** 2 / (2.0 * cfg.max_accel))
+
+
+def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius: float,
+             arena: ArenaConfig, cfg: NavigatorConfig, dt: float) -> list[Barrier]:
+    """Every barrier near ``position``: the geofence's six walls, each actor's sphere of
+    ``radius`` + ``clearance_margin`` (moving with the actor's tracked velocity, grown by
+    :func:`actor_reserve`) and the static boxes. Far ones (more than a braking distance plus a tick away) are left out."""
+    brake = cfg.brake_accel
+    reach = cfg.max_speed ** 2 / (2.0 * brake) + 2.0 * cfg.max_speed * dt + 0.1
+    out: list[Barrier] = []
+    lo, hi = geofence_bounds(arena)
+    for i in range(3):
+        for sign, wall in ((1.0, lo[i]), (-1.0, hi[i])):
+            gap = sign * (position[i] - wall)
+            if gap < reach:
+                n = [0.0, 0.0, 0.0]
+                n[i] = sign
+                out.append(Barrier(tuple(n), -_approach_limit(gap, brake, dt), gap,  # type: ignore[arg-type]
+                                   "the geofence"))
+    r = radius + cfg.clearance_margin
+    for name in actors:
+        pose = world.bodies.get(name)
+        if pose is None:
+            continue
+        d = _sub(position, pose.position)
+        dist = _norm(d)
+        va = world.velocities.get(name, _ZERO)
+        gap = dist - r - actor_reserve(_norm(va), cfg)
+        if gap > reach + 2.0 * _norm(va) * dt + _norm(va) * cfg.max_speed / brake:
+            continue
+        n = _scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
+        out.append(Barrier(n, _dot(va, n) - _approach_limit(gap, brake, dt), gap, repr(name)))
+    for k, box in enumerate(cfg.obstacles):
+        closest = tuple(min(box.high[i], max(box.low[i], position[i])) for i in range(3))
+        d = _sub(position, closest)  # type: ignore[arg-type]
+        gap = _norm(d) - cfg.clearance_margin
+        if gap < reach:
+            if _norm(d) > 1e-9:
+                n = _scale(d, 1.0 / _norm(d))
+            else:  # inside the box: out through the nearest face
+                faces = [(position[i] - box.low[i], i, -1.0) for i in range(3)]
+                faces += [(box.high[i] - position[i], i, 1.0) for i in range(3)]
+                _, i, sign = min(faces)
+                n = tuple(sign if j == i else 0.0 for j in range(3))  # type: ignore[assignment]
+                gap = -min(faces)[0] - cfg.clearance_margin
+            out.append(Barrier(n, -_approach_limit(gap, brake, dt), gap, f"obstacle {k}"))
+    return out + _wedges(out, brake, dt)
+
+
+def _wedges(found: list[Barrier], brake: float, dt: float) -> list[Barrier]:
+    """A barrier at the tip of every acute wedge two barriers make (an actor near the
+    floor or a wall): the drone brakes for the tip along the wedge, where braking is
+    cheap; braking for each side alone would need more than the reserve as the sides
+    close in. The tip is where both boundaries meet, in the plane of their normals."""
+    out = []
+    for i in range(len(found)):
+        for j in range(i + 1, len(found)):
+            a, b = found[i], found[j]
+            c = _dot(a.normal, b.normal)
+            if not -0.999999 < c < 0.0 or a.gap < 0.0 or b.gap < 0.0:
+                continue
+            k1 = (-a.gap + c * b.gap) / (1.0 - c * c)
+            k2 = (-b.gap + c * a.gap) / (1.0 - c * c)
+            tip = _add(_scale(a.normal, k1), _scale(b.normal, k2))  # from the drone to the tip
+            d = _norm(tip)
+            if d < 1e-9:
+                continue
+            n = _scale(tip, -1.0 / d)
+            moving = max(0.0, a.bound + _approach_limit(a.gap, brake, dt),
+                         b.bound + _approach_limit(b.gap, brake, dt))
+            out.append(Barrier(n, moving - _approach_limit(d, brake, dt), d, f"{a.name} and {b.name}"))
+    return out
+
+
+def _half_space(v: Vec3, b: Barrier) -> Vec3:
+    excess = _dot(v, b.normal) - b.bound
+    return v if excess >= 0.0 else _sub(v, _scale(b.normal, excess))
+
+
+def _dykstra(start: Vec3, sets, feasible, iterations: int) -> Vec3:
+    """Dykstra's alternating projections of ``start`` onto the intersection of ``sets``."""
+    x = start
+    corrections = [_ZERO] * len(sets)
+    for _ in range(iterations):
+        for k, project in enumerate(sets):
+            y = _add(x, corrections[k])
+            new = project(y)
+            corrections[k] = _sub(y, new)
+            x = new
+        if feasible(x):
+            break
+    return x
+
+
+def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: NavigatorConfig,
+                  dt: float, iterations: int = 40) -> tuple[Vec3, bool]:
+    """The velocity nearest ``desired`` that meets every barrier, the speed limit and the
+    acceleration limit from ``current``.
+
+    Dykstra's projections onto the intersection give a candidate that meets the limits;
+    when the barriers are not met to rounding (a thin intersection converges slowly), the
+    answer is the farthest point towards it from the velocity nearest ``current`` that
+    meets the barriers and the speed limit (a segment in a convex set: bisection). Returns
+    (velocity, met); ``met`` False when even that point is out of the acceleration limit's
+    reach (then the limits are kept and the barriers are not).
+    """
+    dv = cfg.max_accel * dt
+    speed = lambda v: _ball(v, _ZERO, cfg.max_speed)  # noqa: E731
+    accel = lambda v: _ball(v, current, dv)  # noqa: E731
+    halves = [lambda v, b=b: _half_space(v, b) for b in found]
+
+    def meets_barriers(v: Vec3, tol: float = 1e-12) -> bool:
+        return all(_dot(v, b.normal) >= b.bound - tol for b in found)
+
+    def meets_limits(v: Vec3, tol: float = 1e-12) -> bool:
+        return _norm(v) <= cfg.max_speed + tol and _norm(_sub(v, current)) <= dv + tol
+
+    x = accel(speed(desired))
+    if meets_barriers(x):
+        return x, True
+    x = _dykstra(desired, [speed, accel] + halves, lambda v: meets_barriers(v, 1e-12) and meets_limits(v, 1e-12),
+                 iterations)
+    x = accel(speed(x))
+    if meets_barriers(x):
+        return x, True
+    base = _dykstra(current, [speed] + halves, lambda v: meets_barriers(v) and _norm(v) <= cfg.max_speed + 1e-12,
+                    4 * iterations)
+    base = speed(base)
+    if not (meets_limits(base) and meets_barriers(base)):
+        return accel(speed(base)), False
+    lo, hi = 0.0, 1.0
+    step = _sub(x, base)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        v = _add(base, _scale(step, mid))
+        if meets_barriers(v) and meets_limits(v):
+            lo = mid
+        else:
+            hi = mid
+    return _add(base, _scale(step, lo)), True
+
+
+# ---------------------------------------------------------------------------
+# The loop
+# ---------------------------------------------------------------------------
+
+
+def _course(goal: CameraGoal, position: Vec3, world: WorldState) -> float:
+    """The goal's yaw, turned by how differently the subjects bear from ``position`` than
+    from the goal's position (their mean change of azimuth): the camera keeps them where
+    the goal put them while the drone lags. Subjects from ``goal.framing.subjects``."""
+    names = getattr(goal.framing, "subjects", ()) or ()
+    turns = []
+    for name in names:
+        pose = world.bodies.get(name)
+        if pose is None:
+            continue
+        p = pose.position
+        dg = (p[0] - goal.position[0], p[1] - goal.position[1])
+        dp = (p[0] - position[0], p[1] - position[1])
+        if math.hypot(*dg) < 0.3 or math.hypot(*dp) < 0.3:
+            continue
+        turn = math.atan2(dp[1], dp[0]) - math.atan2(dg[1], dg[0])
+        turns.append((math.cos(turn), math.sin(turn)))
+    yaw = goal.yaw
+    if turns:
+        yaw += math.atan2(sum(s for _, s in turns), sum(c for c, _ in turns))
+    return (yaw + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: float, cfg: NavigatorConfig,
+             arena: ArenaConfig, actor_radius: float | None = None, *,
+             actors: Collection[str] | None = None) -> NavOutput:
+    """One tick of the navigation loop at time ``t`` (s) towards ``goal``.
+
+    ``actor_radius`` (m; default ``arena.actor_radius``) is kept, plus
+    ``cfg.clearance_margin``, from every body named in ``actors`` (default: the goal's
+    subjects, ``goal.framing.subjects``; pass every actor's name). A tick at or before
+    ``state.t`` returns the state's own setpoint; a gap longer than ``cfg.max_dt`` is
+    integrated as ``cfg.max_dt`` (with a warning).
+    """
+    radius = arena.actor_radius if actor_radius is None else actor_radius
+    names = tuple(actors) if actors is not None else tuple(getattr(goal.framing, "subjects", ()) or ())
+    dt = t - state.t
+    warnings: list[str] = []
+    if dt <= 0.0:
+        sp = NavSetpoint(state.t, state.position, state.velocity, _course(goal, state.position, world))
+        return NavOutput(sp, _ZERO, state, ())
+    if dt > cfg.max_dt:
+        warnings.append(f"{dt:.3f} s since the last tick: integrated as {cfg.max_dt:.3f} s")
+        dt = cfg.max_dt
+    x, v = state.position, state.velocity
+    g = tuple(map(float, goal.position))
+
+    # 1. The goal's velocity, from its finite difference, low-passed.
+    if state.goal_position is None:
+        vg = _ZERO
+    else:
+        raw = _scale(_sub(g, state.goal_position), 1.0 / dt)  # type: ignore[arg-type]
+        k = min(1.0, dt / cfg.goal_velocity_tau)
+        vg = _truncate(_add(state.goal_velocity, _scale(_sub(raw, state.goal_velocity), k)), cfg.max_speed)
+
+    # 2-3. Arrive at the goal pursued ahead, the goal's velocity as feed-forward.
+    offset = _sub(g, x)  # type: ignore[arg-type]
+    ahead = min(cfg.lookahead, _norm(offset) / cfg.max_speed)
+    target = _add(g, _scale(vg, ahead))  # type: ignore[arg-type]
+    o = _sub(target, x)
+    d = _norm(o)
+    speed = min(cfg.max_speed, math.sqrt(2.0 * cfg.brake_accel * d), cfg.max_speed * d / cfg.slowing_radius)
+    desired = _add(vg, _scale(o, speed / d)) if d > 1e-12 else vg
+    desired = _truncate(desired, cfg.max_speed)
+
+    # 3. Avoid, with priority: project onto the barriers and the limits.
+    found = barriers(x, world, names, radius, arena, cfg, dt)
+    v_new, met = safe_velocity(desired, v, found, cfg, dt)
+    if not met:
+        tight = sorted((b for b in found if _dot(v_new, b.normal) < b.bound - 1e-6), key=lambda b: b.gap)
+        who = ", ".join(dict.fromkeys(b.name for b in tight)) or "the limits"
+        warnings.append(f"cannot keep clear of {who} within the speed and acceleration limits")
+
+    # 4. The setpoint.
+    accel = _scale(_sub(v_new, v), 1.0 / dt)
+    x_new = _add(x, _scale(v_new, dt))
+    new_state = NavigatorState(t, x_new, v_new, g, vg)  # type: ignore[arg-type]
+    sp = NavSetpoint(t, x_new, v_new, _course(goal, x_new, world))
+    return NavOutput(sp, accel, new_state, tuple(warnings))
