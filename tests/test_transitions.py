@@ -1,0 +1,59 @@
+"""The paper's four experiments, flown kinematically (no physics): framing-space
+interpolation keeps every actor in frame at every tick; the linear-world baseline loses
+one (paper, section 4.2 and its figure of the linear interpolation)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from groundstation.config import load_config
+from groundstation.safety import geofence_bounds
+from kinematic import rehearse, summary
+
+CFG = load_config()
+LO, HI = geofence_bounds(CFG.arena)
+#: Largest composition error (screen distance, normalized units) allowed per scenario.
+#: paper-4's pair walks through each other's line, so "A left of B" needs the camera on
+#: the other side of the pair within seconds: the drone's 1 m/s lags, both stay in frame.
+BOUND = {"paper-1": 0.05, "paper-2": 0.25, "paper-3": 0.2, "paper-4": 1.0}
+RUNS: dict = {}
+
+
+def run(name, mode, camera="fixed"):
+    key = (name, mode, camera)
+    if key not in RUNS:
+        RUNS[key] = rehearse(name, mode, CFG.camera(camera), dt=0.05)
+    return RUNS[key]
+
+
+@pytest.mark.parametrize("camera", ["fixed", "gimbal"])
+@pytest.mark.parametrize("name", sorted(BOUND))
+def test_framing_space_keeps_every_actor_in_frame(name, camera):
+    ticks = run(name, "framing", camera)
+    s = summary(ticks)
+    assert s["in_frame"] == 1.0, [k.t for k in ticks[1:] if not k.in_frame][:5]
+    assert s["error_max"] <= BOUND[name]
+    assert s["clearance_min"] >= CFG.arena.actor_radius
+    assert s["speed_max"] <= 1.0 + 1e-9 and s["accel_max"] <= 1.5 + 1e-6
+    for k in ticks:
+        assert all(LO[i] - 1e-6 <= k.position[i] <= HI[i] + 1e-6 for i in range(3))
+    if name == "paper-3":
+        # Over the shoulder and back: the drone stays on its side of the line A-B.
+        assert max(k.position[1] for k in ticks) < 0.0
+    if name == "paper-1":
+        # Each shot settles: at the end of every hold the composition is the spec's.
+        for shot in range(4):
+            last = [k for k in ticks if k.shot == shot][-1]
+            assert last.progress == 1.0 and last.error < 0.02
+
+
+def test_the_linear_baseline_loses_an_actor():
+    lost = {name: summary(run(name, "linear"))["in_frame"] for name in sorted(BOUND)}
+    assert lost["paper-3"] < 1.0  # the paper's figure: the straight line loses the pair
+    assert min(lost.values()) < 0.9
+    # The same moves in framing space kept them (test above): the difference is the method.
+    ticks = run("paper-3", "linear")
+    second = [k for k in ticks if k.shot == 1 and k.progress < 1.0]
+    assert any(not k.in_frame for k in second)
