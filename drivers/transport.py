@@ -23,12 +23,12 @@ import queue
 import select
 import socket
 import threading
-import time
 from typing import Any, Callable
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from groundstation.clock import monotonic
 from drivers.errors import ConnectError
 from drivers.link import (BadPacket, DuplicateSystem, Event, Ignored, LinkState)
 from drivers.settings import VehicleSettings
@@ -46,7 +46,7 @@ class Transport:
     """One MAVLink link, shared by every :class:`~drivers.vehicle.Vehicle` on it."""
 
     def __init__(self, url: str, *, baud: int = 115200, settings: VehicleSettings | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = monotonic) -> None:
         self.url = url
         self.settings = settings or VehicleSettings()
         self.clock = clock
@@ -58,6 +58,7 @@ class Transport:
         self._stop = threading.Event()
         self._tasks: list[asyncio.Task] = []
         self._reader: threading.Thread | None = None
+        self._inline = False
         self._writer: threading.Thread | None = None
         self._wq: queue.SimpleQueue = queue.SimpleQueue()
         self.sent = 0
@@ -85,6 +86,14 @@ class Transport:
 
     def start(self) -> None:
         self._loop = asyncio.get_running_loop()
+        if getattr(self._loop, "virtual_time", False) and (self.is_udp or self.is_tcp):
+            # Lock-step runs (groundstation/clock.py): read and write on the loop itself, so
+            # every byte is handled at a definite virtual time; no threads.
+            self._inline = True
+            self._loop.add_reader(self.conn.port.fileno(), self._read_ready)
+            self._tasks.append(asyncio.create_task(self._heartbeat_loop()))
+            self._tasks.append(asyncio.create_task(self._tick_loop()))
+            return
         self._reader = threading.Thread(target=self._read_loop, name=f"mavlink-reader {self.url}", daemon=True)
         self._reader.start()
         if not self.is_udp:
@@ -108,6 +117,11 @@ class Transport:
                 pass
         self._wq.put(None)
         loop = asyncio.get_running_loop()
+        if self._inline:
+            try:
+                loop.remove_reader(self.conn.port.fileno())
+            except (OSError, ValueError):
+                pass
         for thread in (self._reader, self._writer):
             if thread is not None:
                 await loop.run_in_executor(None, thread.join, 2.0)
@@ -145,6 +159,28 @@ class Transport:
 
     def _on_bytes(self, data: bytes, source: Any, t: float) -> None:
         self._dispatch(self.link.receive_bytes(data, source, t, datagram=self.datagram))
+
+    # -- reading on the loop (lock-step) ------------------------------------
+
+    def _read_ready(self) -> None:
+        sock = self.conn.port
+        while True:
+            try:
+                if self.is_udp:
+                    data, source = sock.recvfrom(65535)
+                else:
+                    data, source = sock.recv(65536), self.url
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                if exc.errno == errno.ECONNREFUSED:
+                    return
+                raise
+            if not data:
+                log.warning("%s: connection closed by the peer", self.url)
+                self._loop.remove_reader(sock.fileno())
+                return
+            self._on_bytes(data, source, self.clock())
 
     # -- reading (thread) --------------------------------------------------
 
@@ -221,6 +257,12 @@ class Transport:
                     self.sent += 1
                 except OSError:  # full buffer or nobody listening: counted, never blocks
                     self.send_errors += 1
+        elif self._inline:
+            try:
+                self._send_all(self.conn.port, buf)
+                self.sent += 1
+            except OSError:
+                self.send_errors += 1
         else:
             self._wq.put(buf)
 

@@ -15,9 +15,9 @@ from __future__ import annotations
 import asyncio
 import random
 import socket
-import time
 from typing import Callable, Mapping
 
+from groundstation.clock import monotonic
 from groundstation.frames import enu_q_to_motive, enu_to_motive
 from groundstation.types import Pose
 from mocap import natnet as nn
@@ -105,7 +105,7 @@ class NatNetServer:
             occluded = name in self._occluded
             rbs.append(nn.RigidBody(self.ids[name], enu_to_motive(pose.position), enu_q_to_motive(pose.orientation),
                                     0.0 if occluded else 0.0002, 0 if occluded else 1))
-        now = time.monotonic_ns() if now_ns is None else now_ns
+        now = int(monotonic() * 1e9) if now_ns is None else now_ns
         self.frame_number += 1
         return nn.FrameOfData(self.frame_number, tuple(rbs), timestamp=t,
                               stamp_mid_exposure=now - int(self.exposure_latency_s * CLOCK_HZ),
@@ -113,7 +113,7 @@ class NatNetServer:
 
     def scene_time(self) -> float:
         """Seconds of the scene since start: wall seconds times ``time_scale``."""
-        return (time.monotonic() - self._t0) * self.time_scale
+        return (monotonic() - self._t0) * self.time_scale
 
     def _reply(self, msg: nn.Message, addr) -> None:
         if self._cmd is not None:
@@ -121,7 +121,7 @@ class NatNetServer:
 
     def _on_command(self, data: bytes, addr) -> None:
         msg = self.parser.feed(data)
-        now = time.monotonic()
+        now = monotonic()
         if msg is None:
             return
         if isinstance(msg, nn.Connect):
@@ -173,7 +173,7 @@ class NatNetServer:
             self._data_port = sock.getsockname()[1]
         sock.setblocking(False)
         self._data_sock = sock
-        self._t0 = time.monotonic()
+        self._t0 = monotonic()
         self._task = asyncio.create_task(self._stream())
 
     async def _stream(self) -> None:
@@ -199,11 +199,11 @@ class NatNetServer:
         if self.drop_probability and self._rng.random() < self.drop_probability:
             self.dropped_frames += 1
             return
-        now = time.monotonic()
+        now = monotonic()
         for addr, heard in list(self.clients.items()):
             if now - heard > self.client_timeout_s:
                 del self.clients[addr]
-        stamped = nn.FrameOfData(**{**frame.__dict__, "stamp_transmit": time.monotonic_ns()})
+        stamped = nn.FrameOfData(**{**frame.__dict__, "stamp_transmit": int(monotonic() * 1e9)})
         data = nn.encode(stamped, self.version)
         if self._cmd is not None and self.multicast_group is None:  # Motive streams one way or the other
             for addr in self.clients:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from groundstation import frames
+from groundstation.clock import Clock
 from groundstation.config import Config, ConfigError, load_config, load_raw, number
 from groundstation.control import make_controller
 from groundstation.control.estimator import StateEstimator
@@ -43,36 +44,6 @@ from groundstation.types import AttitudeCommand, NavSetpoint, Pose, PoseFrame, S
 from groundstation.world import Tracker, load_tracker_config
 
 log = logging.getLogger("groundstation.runtime")
-
-
-# --------------------------------------------------------------------------- time
-
-
-class Clock:
-    """The station's one time helper: ``now()`` in station seconds, ``speed`` station
-    seconds per wall second (1 in flight), sleeps in station seconds."""
-
-    def __init__(self, speed: float = 1.0) -> None:
-        if not speed > 0:
-            raise ValueError(f"speed must be positive, got {speed}")
-        self.speed = float(speed)
-        self._m0 = time.monotonic()
-
-    def now(self) -> float:
-        return (time.monotonic() - self._m0) * self.speed
-
-    def from_monotonic(self, t_mono: float) -> float:
-        """A monotonic stamp of an I/O edge (a NatNet receive time) in station seconds."""
-        return (t_mono - self._m0) * self.speed
-
-    def to_monotonic(self, t: float) -> float:
-        return self._m0 + t / self.speed
-
-    async def sleep(self, dt: float) -> None:
-        await asyncio.sleep(max(0.0, dt) / self.speed)
-
-    async def sleep_until(self, t: float) -> None:
-        await asyncio.sleep(max(0.0, self.to_monotonic(t) - time.monotonic()))
 
 
 # --------------------------------------------------------------------------- config

@@ -8,9 +8,10 @@ prints a summary (:func:`summarize`); ``--speed N`` runs world and station N tim
 than real time, and the summary says when the machine could not keep up.
 
 ``groundstation replay FILE`` flies the SITL fake against a recorded take (.gsrec or a
-Motive CSV): the world process streams the take's actors (not its drone) on the scene
-clock, and the simulated drone flies them as in ``sim``; its default script frames the
-take's first actor for the take's length.
+Motive CSV) in lock-step (:func:`run_lockstep`): world and station in one process on
+virtual time, still over loopback sockets, so the same take, script and seed give the
+same setpoint log tick for tick. Its default script frames the take's first actor for the
+take's length.
 """
 
 from __future__ import annotations
@@ -275,6 +276,58 @@ async def run_simulation(scenario: str, *, script: str | None, speed: float, see
     return out
 
 
+async def run_lockstep(scenario: str, *, script: str | None = None, seed: int = 0, config_dir: str | None = None,
+                       log_path: str | Path | None = None, take: str | None = None,
+                       interpolation: str = "framing") -> dict:
+    """The same flight in ONE process on virtual time (run it with
+    :func:`groundstation.clock.run_virtual`): the world's SITLs and NatNet fake on this
+    loop, still over loopback sockets, the clock jumping from timer to timer. Nothing
+    depends on the machine's speed or load, so the same take, script and seed give the same
+    setpoints, tick for tick."""
+    from fakes.actors import load_scenario
+    from fakes.world import World
+    from groundstation.operator import parse_script, run_script
+    from mocap.recording import open_frames
+    sc = load_scenario(scenario, config_dir)
+    frames = None
+    if take is not None:
+        sc = take_scenario(sc, take)
+        frames = open_frames(take)
+    world = World(sc, 1.0, seed, config_dir=config_dir, take=frames)
+    await world.start()
+    try:
+        base = load_station_config(config_dir)
+        camera = base.drones[0].camera if base.drones else ""
+        ports = world.ports()
+        drones = tuple(DroneConfig(n, ports["bodies"][n], camera, f"tcp:127.0.0.1:{port}")
+                       for n, port in ports["mavlink"].items())
+        cfg = replace(base, drones=drones, actors=tuple(sc.actors))
+        config = load_config(config_dir)
+        clock = Clock(1.0)
+        rt = await connect_station(cfg, config, clock, {d.name: d.vehicle for d in drones}, config_dir=config_dir,
+                                   log_path=log_path, interpolation=interpolation,
+                                   meta={"command": "replay", "scenario": sc.name, "seed": seed, "lockstep": True})
+        collector = Collector(tuple(config.arena.size), config.arena.actor_radius, cfg.rate_hz)
+        rt.listeners.append(lambda tel: collector(tel, rt))
+        mocap = asyncio.get_running_loop().create_task(rt.run_mocap(f"natnet://127.0.0.1:{ports['natnet']}"))
+        await rt.start()
+        try:
+            sim = Simulation.__new__(Simulation)  # only for its mocap wait
+            sim.runtime, sim.scenario, sim.clock = rt, sc, clock
+            await sim.wait_for_mocap()
+            text = sc.script if script is None else script
+            replies = await run_script(rt, parse_script(text, f"{sc.name} script"), clock)
+            out = summarize(collector, rt, 1.0)
+            out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message} for r in replies]
+        finally:
+            await rt.stop()
+            mocap.cancel()
+            await asyncio.gather(mocap, return_exceptions=True)
+    finally:
+        await world.stop()
+    return out
+
+
 # --------------------------------------------------------------------------- CLI
 
 
@@ -348,7 +401,18 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             print(f"error: --script {args.script}: {exc.strerror}", file=sys.stderr)
             return 2
-    batch = args.json or args.script is not None or take is not None
+    if take is not None:  # replay: lock-step on virtual time, repeatable tick for tick
+        from groundstation.clock import run_virtual
+        try:
+            summary = run_virtual(run_lockstep(args.scenario, script=script, seed=args.seed, config_dir=args.config,
+                                               log_path=log_path, take=take, interpolation=args.interpolation))
+        except (ConfigError, RuntimeError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        summary.update(scenario=f"replay of {take}", flight_log=str(log_path))
+        print(json.dumps(summary) if args.json else format_summary(summary))
+        return 0
+    batch = args.json or args.script is not None
     if batch and not getattr(args, "ui", False):
         from groundstation.operator import OperatorError
         try:

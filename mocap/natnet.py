@@ -30,11 +30,11 @@ import inspect
 import logging
 import socket
 import struct
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import AsyncIterator, Mapping, Sequence, Union
 
+from groundstation.clock import monotonic
 from groundstation.frames import motive_q_to_enu, motive_to_enu
 from groundstation.types import Pose, PoseFrame
 
@@ -951,7 +951,7 @@ class _Proto(asyncio.DatagramProtocol):
         self.sink = sink
 
     def datagram_received(self, data: bytes, addr) -> None:
-        self.sink(data, time.monotonic())
+        self.sink(data, monotonic())
 
     def error_received(self, exc: Exception) -> None:  # ICMP port unreachable and the like
         log.debug("natnet socket error: %s", exc)
