@@ -14,7 +14,9 @@ clock). The kinds in use, with the encoders of this module for their values:
   ``setpoint``, ``status``, ``world``, ``framing_error``...).
 * ``event``: ``drone`` (or null), ``level`` ("info" | "warning" | "error"), ``message``.
 * ``operator``: ``drone``, ``line`` (a command or PSL sentence as typed), ``reply``.
-* ``step``: an identification step test: ``drone``, ``axis``, ``amplitude`` (its unit).
+* ``step``: an identification step test: ``drone``, ``axis``, ``amplitude`` (its unit),
+  ``duration`` (s); t is when it began. Axes (groundstation.control.identify): ``pitch``,
+  ``roll`` (rad), ``yaw_rate`` (rad/s), ``climb_rate`` (m/s).
 """
 
 from __future__ import annotations

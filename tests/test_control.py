@@ -2,7 +2,9 @@
 
 Pure and fast. The closed-loop tests fly the SITL fake's own airframe
 (fakes/sitl/physics.py: second-order attitude loop, motor lag, quadratic drag), which is
-deliberately not the controller's model, in-process at 250 Hz with the control at 50 Hz.
+deliberately not the controller's model, in-process at 250 Hz with the control at 50 Hz:
+the airframe of the fake's ArduPilot personality, the one the default model was
+identified on (tests/test_control_mavlink.py flies the same through MAVLink).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from fakes.sitl.config import load_settings
 from fakes.sitl.physics import Demand, PhysicsParams, Quad
 from groundstation.config import ConfigError
 from groundstation.control import make_controller
@@ -230,10 +233,11 @@ def test_estimator_predicts_with_the_command():
 # --- closed loop against the SITL fake's airframe ------------------------------
 
 PHYS_DT = 0.004
+AIRFRAME = load_settings("ardupilot").autopilot.physics  # the default model was identified on it
 
 
 def simulate(cfg: ControlConfig, ref, seconds: float, yaw0: float = 0.0, start=(0.0, 0.0, 2.0), seed: int = 0,
-             drop: float = 0.0, params: PhysicsParams = PhysicsParams()):
+             drop: float = 0.0, params: PhysicsParams = AIRFRAME):
     """Fly Quad under the controller; returns ([(t, truth, setpoint)], controller). The
     autopilot side (a yaw target integrated from the yaw rate, a PI climb-rate loop, or the
     command's thrust as throttle) is the harness's; ``drop`` is the mocap frame loss rate."""
@@ -337,15 +341,15 @@ def test_saturation_without_wind_up(name):
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_closed_loop_thrust_mode_learns_the_hover_thrust(name):
-    # the controller starts believing 0.5 and flies the 2 m step on thrust; the airframe hovers at 0.4
+    # the controller starts believing 0.5 and flies the 2 m step on thrust; the airframe hovers at 0.369
     cfg = ControlConfig(controller=name, thrust_mode=True, hover_thrust=0.5)
     out, ctrl = simulate(cfg, step_ref, 12.0)
     hover = ctrl.thrust_loop.hover.value
     z_err = max(abs(s.position[2] - 2.0) for t, s, _ in out if t > 8.0)
     z_peak = max(abs(s.position[2] - 2.0) for t, s, _ in out)
-    print(f"{name}: thrust mode, hover estimate {hover:.3f} (true 0.4), altitude error peak "
+    print(f"{name}: thrust mode, hover estimate {hover:.3f} (true {AIRFRAME.hover_throttle}), altitude error peak "
           f"{100 * z_peak:.1f} cm while learning, after 8 s {100 * z_err:.1f} cm")
-    assert hover == pytest.approx(PhysicsParams().hover_throttle, abs=0.02)
+    assert hover == pytest.approx(AIRFRAME.hover_throttle, abs=0.02)
     assert z_peak < 0.5
     assert z_err < 0.03
     assert abs(out[-1][1].position[0] - 2.0) < 0.05
@@ -353,7 +357,7 @@ def test_closed_loop_thrust_mode_learns_the_hover_thrust(name):
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_closed_loop_circle_with_lost_frames_and_noise(name):
-    params = PhysicsParams(noise_pos=0.01, noise_att=0.01)
+    params = replace(AIRFRAME, noise_pos=0.01, noise_att=0.01)
     out, _ = simulate(ControlConfig(controller=name, sigma_pos=0.01, sigma_yaw=0.01), circle_ref, 20.0,
                       drop=0.3, params=params, seed=5)
     errs = [math.dist(s.position[:2], sp.position[:2]) for t, s, sp in out if t > 6.0]

@@ -3,7 +3,8 @@
 Gains from the discrete algebraic Riccati equation on the models of :mod:`.models`.
 Tracking: world virtual acceleration u~ = u_ff - L ([x^, v^] - [x_r, v_r]) per axis with
 u_ff = (a_r + v_r/tau)/k, rotated into the body by the estimated course, saturated to the
-tilt limit and turned into aviation roll/pitch; the course the same way with a wrapped
+tilt limit and turned into aviation roll/pitch (the position error limited so that it
+asks for at most ``max_speed``); the course the same way with a wrapped
 error and yaw-rate feed-forward; the altitude through the climb-rate model. No integral
 state, so saturation cannot wind anything up; the returned (saturated) command is the one
 to feed :meth:`StateEstimator.step`.
@@ -92,6 +93,7 @@ class LqrController:
         self.cfg = cfg
         A, B = first_order_axis(cfg.dt, cfg.tau, cfg.k)
         self.L = dlqr(A, B, np.diag([cfg.lqr_q_pos, cfg.lqr_q_vel]), np.array([[cfg.lqr_r]])).ravel()
+        self.e_max = cfg.max_speed * self.L[1] / self.L[0]  # m, position error at max_speed
         Ac, Bc = course_model(cfg.dt, cfg.tau_course, cfg.k_course)
         self.L_course = dlqr(Ac, Bc, np.diag([cfg.lqr_q_course, cfg.lqr_q_course_rate]),
                              np.array([[cfg.lqr_r_course]])).ravel()
@@ -104,10 +106,16 @@ class LqrController:
         """The saturated command at ``t`` (s) for setpoint ``sp`` with reference acceleration
         ``accel`` (m/s^2, ENU) and course rate (rad/s) as feed-forward."""
         cfg, L = self.cfg, self.L
+        # u = ff - L1 (v - v_r + (L0/L1) e): far away, (L0/L1) e is a speed demand; it is
+        # limited to max_speed so a drone without drag is not flung at a distant target
+        ex, ey = est.position[0] - sp.position[0], est.position[1] - sp.position[1]
+        e = math.hypot(ex, ey)
+        if e > self.e_max:
+            ex, ey = ex * self.e_max / e, ey * self.e_max / e
         a_world = []
-        for i in range(2):
+        for i, err in enumerate((ex, ey)):
             ff = (accel[i] + sp.velocity[i] / cfg.tau) / cfg.k
-            a_world.append(ff - L[0] * (est.position[i] - sp.position[i]) - L[1] * (est.velocity[i] - sp.velocity[i]))
+            a_world.append(ff - L[0] * err - L[1] * (est.velocity[i] - sp.velocity[i]))
         roll, pitch, _ = attitude_from_world_accel((a_world[0], a_world[1]), est.course, cfg.g, cfg.max_tilt)
         e_c = course_error(est.course, sp.course)
         yaw_rate = course_rate / cfg.k_course - self.L_course[0] * e_c - self.L_course[1] * (est.course_rate - course_rate)

@@ -40,19 +40,20 @@ class ControlConfig:
     controller: str = "lqr"  # "lqr" | "pid"
     dt: float = 0.02  # s, control period T
     thrust_mode: bool = False  # also fill AttitudeCommand.thrust (PX4, GUID_OPTIONS bit 3)
-    # models
-    tau: float = 5.0  # s, velocity response to tilt
-    k: float = 1.0  # gain of that response (1 when u_b is the tilt acceleration)
-    tau_course: float = 0.25  # s, yaw-rate lag
-    k_course: float = 1.0
-    tau_climb: float = 0.3  # s, climb-rate lag
-    k_climb: float = 1.0
+    # models: identified on the SITL fake (config/control.toml says how)
+    tau: float = 1000.0  # s, velocity response to tilt (1000: no drag measurable)
+    k: float = 0.9625  # gain of that response (1 when u_b is the tilt acceleration)
+    tau_course: float = 0.02589  # s, yaw-rate lag
+    k_course: float = 1.049
+    tau_climb: float = 0.1171  # s, climb-rate lag
+    k_climb: float = 1.034
     hover_thrust: float = 0.5  # initial hover-thrust estimate (0..1)
     hover_tau: float = 2.0  # s, time constant of the online hover-thrust estimate
     # vehicle limits
     max_tilt: float = math.radians(20.0)  # rad, on roll and on pitch
     max_yaw_rate: float = math.radians(90.0)  # rad/s
     max_climb_rate: float = 1.0  # m/s
+    max_speed: float = 2.0  # m/s, the most the position error asks for (the reference's velocity adds)
     # LQR weights (per axis: position/angle error, rate error; input)
     lqr_q_pos: float = 10.0
     lqr_q_vel: float = 1.0
@@ -75,7 +76,6 @@ class ControlConfig:
     pid_vel_i: float = 0.5  # 1/s^2
     pid_vel_d: float = 0.1  # (1)
     pid_vel_imax: float = 1.0  # m/s^2, integrator limit
-    pid_vel_max: float = 2.0  # m/s, velocity demand limit
     pid_yaw_p: float = 3.0  # 1/s, course error -> yaw rate
     pid_z_p: float = 1.5  # 1/s, altitude error -> climb rate
     g: float = G
@@ -121,7 +121,7 @@ def control_config_from_raw(raw: Mapping[str, Any]) -> ControlConfig:
     if cfg.controller not in ("lqr", "pid"):
         raise ConfigError(f"control.toml: controller must be \"lqr\" or \"pid\", not {cfg.controller!r}")
     for name in ("dt", "tau", "k", "tau_course", "k_course", "tau_climb", "k_climb", "max_tilt",
-                 "max_yaw_rate", "max_climb_rate"):
+                 "max_yaw_rate", "max_climb_rate", "max_speed"):
         if getattr(cfg, name) <= 0.0:
             raise ConfigError(f"control.toml: {name} must be positive")
     return cfg
@@ -145,11 +145,26 @@ def rotation(c: float) -> np.ndarray:
     return np.array([[cc, -sc], [sc, cc]])
 
 
+def zoh_coefficients(T: float, drag: float) -> tuple[float, float, float]:
+    """(a, e1, e2) of the ZOH of x' = v, v' = -drag v + k u over T (s), ``drag`` = 1/tau (1/s,
+    0 allowed: a double integrator): v+ = a v + k e1 u, x+ = x + e1 v + k e2 u, with
+    a = exp(-T drag), e1 = (1 - a)/drag, e2 = (T - e1)/drag, computed without cancellation."""
+    x = T * drag
+    a = math.exp(-x)
+    if x < 1e-4:  # series of (1 - e^-x)/x and (x - 1 + e^-x)/x^2
+        phi1 = 1.0 - x / 2.0 + x * x / 6.0
+        phi2 = 0.5 - x / 6.0 + x * x / 24.0
+    else:
+        phi1 = -math.expm1(-x) / x
+        phi2 = (1.0 - phi1) / x
+    return a, T * phi1, T * T * phi2
+
+
 def first_order_axis(T: float, tau: float, k: float) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form ZOH of x' = v, v' = -v/tau + k u: (A 2x2, B 2x1) for sample time T (s)."""
-    a = math.exp(-T / tau)
-    A = np.array([[1.0, tau * (1.0 - a)], [0.0, a]])
-    B = np.array([[k * tau * (T - tau * (1.0 - a))], [k * tau * (1.0 - a)]])
+    a, e1, e2 = zoh_coefficients(T, 1.0 / tau)
+    A = np.array([[1.0, e1], [0.0, a]])
+    B = np.array([[k * e2], [k * e1]])
     return A, B
 
 

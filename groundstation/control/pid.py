@@ -36,8 +36,8 @@ class PidController:
         # position P -> velocity demand, limited in magnitude
         v_dem = [sp.velocity[i] + cfg.pid_pos_p * (sp.position[i] - est.position[i]) for i in range(2)]
         speed = math.hypot(*v_dem)
-        if speed > cfg.pid_vel_max:
-            v_dem = [v * cfg.pid_vel_max / speed for v in v_dem]
+        if speed > cfg.max_speed:
+            v_dem = [v * cfg.max_speed / speed for v in v_dem]
         err = [v_dem[i] - est.velocity[i] for i in range(2)]
         d = [0.0, 0.0] if self._prev_err is None else [(err[i] - self._prev_err[i]) / dt for i in range(2)]
         a_unsat = [accel[i] + cfg.pid_vel_p * err[i] + self.integral[i] + cfg.pid_vel_d * d[i] for i in range(2)]
