@@ -196,6 +196,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser("replay", help="run the loop against a recorded take and the SITL fake",
                        description="Replay a .gsrec take as the actors' mocap and fly the SITL fake against it.")
     _delegate(p, "groundstation.sim", command == "replay")
+    p = sub.add_parser("remote", help="direct a shoot from another host: the prompt over zenoh",
+                       description="The director's prompt on a station's zenoh telemetry and command keys "
+                                   "(gs/<drone>/telemetry, gs/<drone>/command).")
+    _delegate(p, "groundstation.remote", command == "remote")
     p = sub.add_parser("report", help="draw a flight log: top-down paths, framing error, tracking (PNG)",
                        description="Plots of a flight log, like the paper's figures.")
     _delegate(p, "groundstation.report", command == "report")

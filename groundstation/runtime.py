@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from groundstation import frames
-from groundstation.clock import Clock
+from groundstation.clock import Clock, monotonic
 from groundstation.config import Config, ConfigError, load_config, load_raw, number
 from groundstation.control import make_controller
 from groundstation.control.estimator import StateEstimator
@@ -44,6 +44,8 @@ from groundstation.types import AttitudeCommand, NavSetpoint, Pose, PoseFrame, S
 from groundstation.world import Tracker, load_tracker_config
 
 log = logging.getLogger("groundstation.runtime")
+
+TAKEOFF_PATIENCE_S = 0.5  # s: take-off looks this long for fresh mocap before it refuses
 
 
 # --------------------------------------------------------------------------- config
@@ -505,6 +507,8 @@ class Runtime:
         self.mocap_frames = 0
         self.vehicle_pose: set[str] = set()  # drones whose pose comes from their autopilot
         self._stopping = False
+        self._zenoh: Any = None
+        self._bridges: list[Any] = []
 
     # -- Station ------------------------------------------------------------------
 
@@ -611,8 +615,16 @@ class Runtime:
         if name == "takeoff":
             from groundstation.safety import SupervisorState, may_take_off
             if d.phase != "flying":
-                reason = may_take_off(d.safety_state or SupervisorState(),
-                                      self.safety_inputs(d, t, world, d.vehicle.status), t, self.safety_config)
+                # a frame late by a hiccup is not a lost body: look again for TAKEOFF_PATIENCE_S
+                end = t + TAKEOFF_PATIENCE_S
+                while True:
+                    reason = may_take_off(d.safety_state or SupervisorState(),
+                                          self.safety_inputs(d, t, world, d.vehicle.status), t, self.safety_config)
+                    if not reason or t >= end:
+                        break
+                    await self.clock.sleep(1.0 / self.cfg.rate_hz)
+                    t = self.clock.now()
+                    world = self.world(t)
                 if reason:
                     raise RuntimeError(f"{d.name}: {reason}")
             height = float(args[0]) if args else self.cfg.takeoff_height
@@ -728,15 +740,12 @@ class Runtime:
             async with NatNetClient(host or "127.0.0.1", int(port) if port else 1510, timeout_s=5.0) as client:
                 async for frame in client.frames():
                     self.feed(self.station_frame(frame))
-        elif url == "zenoh" or url.startswith("zenoh:"):
-            from mocap.zenoh import PoseSubscriber, load_zenoh_config, open_session
-            session = open_session(load_zenoh_config(self.config_dir))
-            try:
-                async with PoseSubscriber(session) as sub:
-                    async for frame in sub.frames():
-                        self.feed(self.station_frame(frame))
-            finally:
-                session.close()
+        elif url == "zenoh":
+            from mocap.zenoh import PoseSubscriber, load_zenoh_config
+            cfg = load_zenoh_config(self.config_dir)
+            async with PoseSubscriber(self.zenoh_session(), prefix=cfg.key_prefix, clock=monotonic) as sub:
+                async for frame in sub.frames():
+                    self.feed(self.station_frame(frame))
         elif url.startswith("replay:"):
             from mocap.recording import open_frames
             frames_ = open_frames(url[len("replay:"):])
@@ -748,6 +757,22 @@ class Runtime:
                 self.feed(PoseFrame(t, {n: replace(p, t=t) for n, p in frame.bodies.items()}))
         else:
             raise ConfigError(f"--mocap {url!r}: expected natnet://HOST[:PORT], zenoh or replay:FILE")
+
+    def zenoh_session(self) -> Any:
+        """The process's one zenoh session (mocap.toml [zenoh]), opened on first use."""
+        if self._zenoh is None:
+            from mocap.zenoh import load_zenoh_config, open_session
+            self._zenoh = open_session(load_zenoh_config(self.config_dir))
+        return self._zenoh
+
+    def serve_zenoh(self, session: Any = None) -> Any:
+        """Publish telemetry and the scene, and take commands, on zenoh (groundstation/remote.py)."""
+        from groundstation.remote import StationBridge
+        bridge = StationBridge(self, session if session is not None else self.zenoh_session())
+        bridge.start()
+        self._bridges.append(bridge)
+        self.event(None, "info", "telemetry on zenoh gs/<drone>/telemetry; commands on gs/<drone>/command")
+        return bridge
 
     async def run_vehicle_poses(self, d: DroneLoop) -> None:
         """``--drone-pose vehicle``: the drone's pose from its autopilot's own estimate."""
@@ -831,6 +856,11 @@ class Runtime:
                 await d.vehicle.close()
             except Exception:  # noqa: BLE001
                 pass
+        for bridge in self._bridges:
+            bridge.close()
+        if self._zenoh is not None:
+            self._zenoh.close()
+            self._zenoh = None
         if self.flightlog is not None:
             self.flightlog.close()
 
@@ -848,6 +878,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None, metavar="DIR", help="a folder of TOML files over the defaults")
     parser.add_argument("--log", default=None, metavar="FILE", help="flight log (default: log_dir/fly-<time>.gslog)")
     parser.add_argument("--script", default=None, metavar="FILE", help="run this script, then stay at the prompt")
+    parser.add_argument("--zenoh", action="store_true",
+                        help="also publish telemetry and take commands on zenoh (station.toml telemetry_zenoh)")
     try:
         from groundstation.ui import add_ui_arguments
         add_ui_arguments(parser)
@@ -915,6 +947,8 @@ def run(args: argparse.Namespace) -> int:
         if args.drone_pose == "vehicle":
             rt.vehicle_pose = set(rt.drone_loops)
         mocap = asyncio.get_running_loop().create_task(rt.run_mocap(args.mocap))
+        if args.zenoh or cfg.telemetry_zenoh:
+            rt.serve_zenoh()
         await rt.start()
         ui = None
         if getattr(args, "ui", False):

@@ -1,0 +1,250 @@
+"""The runtime's telemetry and commands over eclipse-zenoh, for remote operators and viewers.
+
+Keys (groundstation/telemetry.py): ``gs/<drone>/telemetry`` (one :class:`Telemetry` JSON
+per sample, at most ``rate_hz`` per drone), ``gs/<drone>/command`` (a UTF-8 line, or JSON
+``{"id": ..., "line": ...}`` to have the reply carry the same ``id``), ``gs/<drone>/reply``
+(a :class:`Reply` JSON, plus ``id``), and ``gs/scene`` (a :class:`Scene` JSON, 2 Hz).
+
+:class:`StationBridge` serves a running station on a session; :class:`RemoteStation` is
+the other end, a :class:`~groundstation.telemetry.Station` itself, so the same prompt
+(``groundstation remote``) directs a shoot from another host. zenoh calls back on its own
+threads: everything is handed to the event loop with ``call_soon_threadsafe``.
+Sessions come from ``mocap/zenoh.py`` (one home for endpoints; multicast scouting off).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import itertools
+import json
+import sys
+from typing import Any, Sequence
+
+from groundstation.clock import monotonic
+from groundstation.telemetry import (Reply, Scene, Telemetry, command_key, reply_key, telemetry_key)
+
+SCENE_KEY = "gs/scene"
+
+
+def _drone_of(key: str) -> str:
+    parts = str(key).split("/")
+    return parts[1] if len(parts) >= 3 else ""
+
+
+class StationBridge:
+    """Publish a station's telemetry and scene on ``session``; run the commands it receives."""
+
+    def __init__(self, station: Any, session: Any, rate_hz: float = 20.0, scene_hz: float = 2.0) -> None:
+        self.station = station
+        self.session = session
+        self.period = 1.0 / rate_hz
+        self.scene_period = 1.0 / scene_hz
+        self._last: dict[str, float] = {}
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._sub: Any = None
+        self._task: asyncio.Task | None = None
+        self.published = 0
+        self.commands = 0
+
+    def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self.station.listeners.append(self._on_tick)
+        self._sub = self.session.declare_subscriber("gs/*/command", self._on_command)
+        self._task = self._loop.create_task(self._scene_loop())
+
+    def close(self) -> None:
+        if self._on_tick in self.station.listeners:
+            self.station.listeners.remove(self._on_tick)
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None
+        if self._task is not None:
+            self._task.cancel()
+
+    def _on_tick(self, tel: Telemetry) -> None:
+        now = monotonic()
+        if now - self._last.get(tel.drone, -1e9) < self.period:
+            return
+        self._last[tel.drone] = now
+        self.session.put(telemetry_key(tel.drone), tel.to_json())
+        self.published += 1
+
+    async def _scene_loop(self) -> None:
+        while True:
+            try:
+                self.session.put(SCENE_KEY, json.dumps(self.station.scene().to_dict()).encode())
+            except Exception:  # noqa: BLE001 - a viewer's picture never stops the station
+                pass
+            await asyncio.sleep(self.scene_period)
+
+    def _on_command(self, sample: Any) -> None:  # zenoh's thread
+        drone = _drone_of(sample.key_expr)
+        raw = sample.payload.to_bytes().decode("utf-8", errors="replace")
+        try:
+            self._loop.call_soon_threadsafe(lambda: self._loop.create_task(self._run(drone, raw)))
+        except RuntimeError:  # the loop is closed
+            pass
+
+    async def _run(self, drone: str, raw: str) -> None:
+        self.commands += 1
+        ident = None
+        line = raw.strip()
+        if line.startswith("{"):
+            try:
+                d = json.loads(line)
+                ident, line = d.get("id"), str(d.get("line", ""))
+            except ValueError:
+                pass
+        if drone not in self.station.drones:
+            reply = Reply(False, f"unknown drone {drone!r} (known: {', '.join(self.station.drones)})", drone, line)
+        else:
+            reply = await self.station.execute(line, drone)
+        payload = json.loads(reply.to_json())
+        payload["id"] = ident
+        self.session.put(reply_key(drone), json.dumps(payload).encode())
+
+
+class RemoteStation:
+    """A station on another host, through zenoh: telemetry as it comes, commands with replies."""
+
+    def __init__(self, session: Any, timeout: float = 5.0) -> None:
+        self.session = session
+        self.timeout = timeout
+        self._tel: dict[str, Telemetry] = {}
+        self._scene: Scene | None = None
+        self._waiting: dict[str, asyncio.Future] = {}
+        self._ids = itertools.count(1)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._subs: list[Any] = []
+        self._selected = ""
+        self.listeners: list = []
+
+    def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._subs = [self.session.declare_subscriber("gs/*/telemetry", self._on_telemetry),
+                      self.session.declare_subscriber("gs/*/reply", self._on_reply),
+                      self.session.declare_subscriber(SCENE_KEY, self._on_scene)]
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        self._subs = []
+
+    def _hand(self, fn, *args) -> None:
+        try:
+            self._loop.call_soon_threadsafe(fn, *args)
+        except RuntimeError:
+            pass
+
+    def _on_telemetry(self, sample: Any) -> None:  # zenoh's thread
+        try:
+            tel = Telemetry.from_json(sample.payload.to_bytes())
+        except (ValueError, TypeError, KeyError):
+            return
+        self._hand(self._store, tel)
+
+    def _store(self, tel: Telemetry) -> None:
+        self._tel[tel.drone] = tel
+        if not self._selected:
+            self._selected = tel.drone
+        for fn in self.listeners:
+            fn(tel)
+
+    def _on_reply(self, sample: Any) -> None:
+        try:
+            d = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        self._hand(self._answer, d)
+
+    def _answer(self, d: dict) -> None:
+        fut = self._waiting.pop(str(d.pop("id", None)), None)
+        if fut is not None and not fut.done():
+            d["warnings"] = tuple(d.get("warnings", ()))
+            fut.set_result(Reply(**d))
+
+    def _on_scene(self, sample: Any) -> None:
+        try:
+            d = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        self._hand(setattr, self, "_scene", d)
+
+    # -- Station ---------------------------------------------------------------
+
+    @property
+    def drones(self) -> Sequence[str]:
+        return sorted(self._tel)
+
+    @property
+    def actors(self) -> Sequence[str]:
+        scene = self._scene
+        return sorted(scene.get("actors", {})) if isinstance(scene, dict) else []
+
+    @property
+    def selected(self) -> str:
+        return self._selected
+
+    def telemetry(self, drone: str) -> Telemetry | None:
+        return self._tel.get(drone)
+
+    def scene(self) -> Any:
+        return self._scene
+
+    async def execute(self, line: str, drone: str | None = None) -> Reply:
+        """Send ``line`` to ``drone`` (default: the selected one) and wait for its reply."""
+        target = drone or self._selected
+        text = line.strip()
+        if text.lower().startswith("drone "):
+            name = text.split(None, 1)[1].strip()
+            if name not in self._tel:
+                return Reply(False, f"unknown drone {name!r} (known: {', '.join(self.drones) or 'none yet'})", target, line)
+            self._selected = name
+            return Reply(True, f"selected {name}", name, line)
+        if not target:
+            return Reply(False, "no drone heard yet (is the station publishing telemetry?)", "", line)
+        ident = str(next(self._ids))
+        fut = self._loop.create_future()
+        self._waiting[ident] = fut
+        self.session.put(command_key(target), json.dumps({"id": ident, "line": text}).encode())
+        try:
+            return await asyncio.wait_for(fut, self.timeout)
+        except asyncio.TimeoutError:
+            self._waiting.pop(ident, None)
+            return Reply(False, f"no reply from {target} within {self.timeout:g} s", target, line)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="the station's zenoh endpoint, e.g. tcp/10.0.0.2:7447 (repeat; default: mocap.toml)")
+    parser.add_argument("--config", default=None, metavar="DIR", help="a folder of TOML files over the defaults")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+    from groundstation.config import ConfigError
+    from groundstation.operator import run_prompt
+    from mocap.zenoh import load_zenoh_config, open_session
+    try:
+        cfg = load_zenoh_config(args.config)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    cfg = replace(cfg, listen=(), connect=tuple(args.connect) or cfg.listen)
+
+    async def main() -> int:
+        session = open_session(cfg)
+        remote = RemoteStation(session)
+        remote.start()
+        try:
+            await run_prompt(remote)
+        finally:
+            remote.close()
+            session.close()
+        return 0
+
+    return asyncio.run(main())
