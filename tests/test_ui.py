@@ -378,6 +378,24 @@ def test_ui_arguments_and_their_checks():
     assert ui_options(p.parse_args(["--ui", "--ui-host", "0.0.0.0", "--ui-token", "t"]))["token"] == "t"
 
 
+def test_serve_ui_refuses_before_serving_anything():
+    import socket
+
+    from groundstation.ui import serve_ui
+
+    station = FakeStation()
+    with pytest.raises(UiError, match="needs --ui-token"):
+        asyncio.run(serve_ui(station, host="0.0.0.0", port=0))
+    with pytest.raises(UiError, match="1..60 Hz"):
+        asyncio.run(serve_ui(station, port=0, preview_rate_hz=500))
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(UiError, match=f"--ui-port {port}: cannot listen"):
+            asyncio.run(serve_ui(station, port=port))
+
+
 def test_token_gate_over_loopback_http():
     """The gate in front of a real app: 403 without the token, the page with it (and a
     cookie that then suffices), websockets closed without it."""

@@ -91,6 +91,10 @@ def open_page(browser, url: str):
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(url)
     page.wait_for_function("window.gs && gs.state.applied > 2", timeout=30000)
+    # three.js objects are created asynchronously: wait for every drone and actor of both views
+    page.wait_for_function("""() => ['preview', 'overview'].every((w) => { const c = getElement(gs.ids[w]);
+        const o = gs.ids.objects[w]; return [...Object.values(o.drone), ...Object.values(o.actor)].every(
+          (id) => { const x = c.objects.get(id); return x && x.mesh && !x.ready_promise; }); })""", timeout=30000)
     try:
         yield page, errors
     finally:
@@ -228,10 +232,21 @@ def test_five_drones_at_50_hz_stay_responsive(browser):
         sim_seconds = s["frame"]["t"] - t0
         frames = s["applied"] - t0_applied
         rate = page.evaluate("gs.rate(40)")
-        asked = time.monotonic()
-        r = say(page, "D3: MS on B")
-        round_trip = time.monotonic() - asked
+        page.fill("#gs-line", "D3: MS on B")
+        asked = page.evaluate("performance.now()")
+        page.press("#gs-line", "Enter")
+        page.wait_for_function("gs.state.lastReply.line === 'D3: MS on B'", timeout=15000)
+        round_trip = (page.evaluate("gs.state.lastReplyAt") - asked) / 1e3
+        r = page.evaluate("gs.state.lastReply")
         assert r["ok"] and len(s["frame"]["drones"]) == 5
+        # switch drone from the controls: the preview now renders from D3's camera
+        page.click('[data-gs="drone"]')
+        page.click('.q-menu .q-item:has-text("D3")')
+        s3 = wait_for(page, lambda s: s["frame"]["selected"] == "D3", 10, "D3 selected")
+        time.sleep(0.3)
+        s3 = state(page)
+        assert s3["camera"]["position"] == pytest.approx(s3["frame"]["cameras"]["D3"]["position"], abs=0.05)
+        assert page.evaluate("gs.state.lastReply.line") == "drone D3"
         assert frames > 0 and frames < 50 * sim_seconds / 2  # coalesced: not one update per telemetry tick
         (ARTIFACTS / "ui_rate.json").write_text(json.dumps(
             {"drones": 5, "telemetry_hz": 50, "display_hz_set": 15, "page_frames_per_s": rate,
@@ -269,8 +284,9 @@ def test_sim_ui_end_to_end(browser):
             assert r["ok"], r
         r = say(page, "MS on A 34left screencenter")
         assert r["ok"], r
-        s = wait_for(page, lambda s: settled_on_target(s, tol=0.05)
-                     and (s["frame"]["monitor"]["distance_to_setpoint"] or 9) < 0.15, 60,
+        s = wait_for(page, lambda s: (s["frame"]["monitor"]["shot_progress"] or 0) >= 0.999
+                     and settled_on_target(s, tol=0.05) and abs(s["projected"]["A"][0]) < 0.05
+                     and (s["frame"]["monitor"]["distance_to_setpoint"] or 9) < 0.15, 90,
                      "A settled at the centre of the preview")
         end = drone_mesh_position(page, drone)
         assert math.dist(start, end) > 1.0  # it flew, as the scene panel draws it

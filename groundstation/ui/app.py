@@ -407,6 +407,7 @@ async def serve_ui(station: Station, *, host: str = DEFAULT_HOST, port: int = DE
         raise UiError(f"preview_rate_hz {preview_rate_hz}: must be within 1..60 Hz")
     if _served:
         raise UiError("the web interface is already being served by this process")
+    sock = _listen(host, port)
     _served = True
     import uvicorn
     from fastapi import FastAPI
@@ -431,7 +432,6 @@ async def serve_ui(station: Station, *, host: str = DEFAULT_HOST, port: int = DE
     ui.run_with(app, title="Ground station", show_welcome_message=False, reconnect_timeout=5.0,
                 message_history_length=200, favicon="🎥")
     asgi = TokenGate(app, token) if token is not None else app
-    sock = _listen(host, port)
     server = _Server(uvicorn.Config(asgi, log_level="warning", lifespan="on", access_log=False))
     serving = asyncio.ensure_future(server.serve(sockets=[sock]))
     try:

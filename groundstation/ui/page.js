@@ -252,6 +252,7 @@ window.gs = window.gs || {};
 
   gs.reply = function (r) {
     gs.state.lastReply = r;
+    gs.state.lastReplyAt = performance.now();
   };
 
   // Measured display rate (frames per second) over the last ``n`` frames.

@@ -247,23 +247,13 @@ class FramePump:
     scene did not change since the last one. Paths are sent only when they change."""
 
     station: Station
-    selected: str | None = None
     _last_key: tuple | None = None
     _paths: dict[str, tuple] = field(default_factory=dict)
     frames: int = 0
 
-    def select(self, drone: str) -> None:
-        self.selected = drone
-        self._last_key = None
-
-    def resend_all(self) -> None:
-        """Forget what the page has (a fresh page load): the next frame carries everything."""
-        self._last_key = None
-        self._paths.clear()
-
     def next_frame(self) -> dict[str, Any] | None:
         drones = list(self.station.drones)
-        selected = self.selected if self.selected in drones else self.station.selected
+        selected = self.station.selected
         telemetry = {d: self.station.telemetry(d) for d in drones}
         scene = self.station.scene()
         key = (selected, scene.t, tuple(None if telemetry[d] is None else telemetry[d].t for d in drones))
