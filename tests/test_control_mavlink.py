@@ -1,0 +1,344 @@
+"""The servo control closed through MAVLink on the SITL fake, for both controllers.
+
+The fake runs as its own process (``python -m fakes.sitl``: in this process its physics
+would stall our event loop 100-240 ms through the GIL), in real time. The drivers
+connect over TCP on 127.0.0.1, arm and take off as they do (GUIDED + NAV_TAKEOFF, then
+GUIDED_NOGPS; PX4: AUTO.TAKEOFF, then OFFBOARD), and :class:`ControlLoop` runs estimator
+and controller at 50 Hz through ``vehicle.attitude_stream``. Mocap is the vehicle's own
+LOCAL_POSITION_NED + ATTITUDE, which on the fake is the airframe's truth plus its noise
+(3 mm, 0.1 deg); latency, noise and loss are put on that pose before the controller gets
+it, and errors are scored on the pose as it came. The airframe is the fake's (4 Hz
+attitude loop, motor lag, quadratic drag), not the controller's model; the model is the
+committed one identified on it (config/control.toml).
+
+Each controller flies one flight with every manoeuvre in turn; the ArduPilot flights of
+"lqr" and "pid" run at the same time on two fakes, then the PX4 (thrust) flights after
+a short identification of the PX4 airframe. About 110 s in all.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import random
+import socket
+import subprocess
+import sys
+from collections import deque
+from dataclasses import replace
+
+import pytest
+
+from drivers.vehicle import Vehicle
+from groundstation.control.flight import ControlLoop, Tick, VehiclePoses, hold, take_off
+from groundstation.control.identify import StepTest, fly_step_tests, identify
+from groundstation.control.models import ControlConfig, load_control_config
+from groundstation.flightlog import read_log
+from groundstation.frames import wrap_pi
+from groundstation.types import NavSetpoint, Pose
+
+CONTROLLERS = ("lqr", "pid")
+SLACK = 8.0  # watchdog slack (periods): this 2-core machine is shared; the tests are of the loop, not the watchdog
+R, V = 2.0, 1.0  # circle radius (m) and speed (m/s)
+W = V / R
+LAP = 2 * math.pi / W  # s
+
+
+# --- the fake as a process ----------------------------------------------------
+
+
+class FakeProcess:
+    """``python -m fakes.sitl`` on a free port, ready to arm at once."""
+
+    def __init__(self, autopilot: str, config_dir) -> None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.proc = subprocess.Popen([sys.executable, "-m", "fakes.sitl", "--autopilot", autopilot,
+                                      "--port", str(self.port), "--config", str(config_dir)],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        assert "listening on" in line, line + self.proc.stderr.read()
+        self.url = f"tcp:127.0.0.1:{self.port}"
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:  # pragma: no cover
+            self.proc.kill()
+
+
+# --- references and mocap disturbances ------------------------------------------
+
+
+def circle(center, z: float, course: float, phase0: float = 0.0):
+    """A 1 m/s circle of 2 m radius about ``center``, starting at angle ``phase0``."""
+
+    def ref(t: float):
+        a = phase0 + W * t
+        sp = NavSetpoint(t, (center[0] + R * math.cos(a), center[1] + R * math.sin(a), z),
+                         (-V * math.sin(a), V * math.cos(a), 0.0), course)
+        return sp, (-V * W * math.cos(a), -V * W * math.sin(a), 0.0), 0.0
+    return ref
+
+
+class Latency:
+    """The pose ``delay`` s late, with ``noise`` m of Gaussian noise per axis (seeded)."""
+
+    def __init__(self, delay: float, noise: float, seed: int = 1) -> None:
+        self.delay, self.noise = delay, noise
+        self.queue: deque[tuple[float, Pose]] = deque()
+        self.rng = random.Random(seed)
+
+    def __call__(self, t: float, pose: Pose | None) -> Pose | None:
+        if pose is not None:
+            n = self.rng.gauss
+            self.queue.append((pose.t + self.delay, Pose(pose.t, tuple(p + n(0.0, self.noise) for p in pose.position),
+                                                         pose.orientation)))
+        out = None
+        while self.queue and self.queue[0][0] <= t:
+            out = self.queue.popleft()[1]  # the newest one due
+        return out
+
+
+class Loss:
+    """No pose from ``start`` to ``start + seconds`` (tick time, s)."""
+
+    def __init__(self, start: float, seconds: float) -> None:
+        self.start, self.end = start, start + seconds
+
+    def __call__(self, t: float, pose: Pose | None) -> Pose | None:
+        return None if self.start <= t < self.end else pose
+
+
+# --- scoring ------------------------------------------------------------------------
+
+
+def rms(values) -> float:
+    values = list(values)
+    return math.sqrt(sum(v * v for v in values) / len(values))
+
+
+def track_error(tk: Tick) -> float:
+    return math.dist(tk.truth.position[:2], tk.setpoint.position[:2])
+
+
+def step_score(ticks: list[Tick], target: float, axis: int = 0):
+    """(overshoot fraction of the 2 m, last time outside +-5 %) of a position step."""
+    t0 = ticks[0].t
+    x0 = ticks[0].truth.position[axis]
+    size = target - x0
+    along = [(tk.t - t0, (tk.truth.position[axis] - x0) / size) for tk in ticks]
+    overshoot = max(a for _, a in along) - 1.0
+    settle = max([t for t, a in along if abs(a - 1.0) > 0.05] + [0.0])
+    return overshoot, settle
+
+
+def course_score(ticks: list[Tick], start: float, target: float):
+    """(last time outside +-5 % of the step, min and max of the path relative to start, rad)."""
+    t0 = ticks[0].t
+    size = wrap_pi(target - start)
+    rel, last = [], 0.0
+    prev = 0.0
+    for tk in ticks:  # unwrapped heading relative to the start
+        d = wrap_pi(tk.truth.heading - start)
+        d = prev + wrap_pi(d - prev)
+        prev = d
+        rel.append(d)
+        if abs(d - size) > 0.05 * abs(size):
+            last = tk.t - t0
+    return last, min(rel), max(rel)
+
+
+# --- one flight with every manoeuvre ----------------------------------------------------
+
+
+async def fly_everything(url: str, cfg: ControlConfig, short: bool = False) -> dict:
+    """Take off, engage, then: 2 m step, circle, circle with latency + noise, circle with
+    0.5 s of mocap loss, 90 deg course step, a step across +-180 deg. ``short``: the step
+    and the circle only. Returns the scores."""
+    out: dict = {}
+    vehicle = await Vehicle.connect(url, timeout=10.0)
+    poses = VehiclePoses(vehicle)
+    try:
+        await take_off(vehicle, poses, 2.0)
+        loop = ControlLoop(cfg, poses, vehicle.transport.clock)
+        async with vehicle.attitude_stream(slack=SLACK) as stream:
+            runner = asyncio.ensure_future(loop.run(stream))
+            try:
+                await asyncio.sleep(0.2)
+                await vehicle.set_mode(vehicle.dialect.attitude_mode)
+                (x0, y0, z0), c0 = loop.here()
+                z = z0
+                await loop.follow(hold((x0, y0, z), c0), 1.5)
+                ticks = await loop.follow(hold((x0 + 2.0, y0, z), c0), 4.0)
+                out["step"] = step_score(ticks, x0 + 2.0)
+                out["step_cross_axis"] = max(abs(tk.truth.position[1] - y0) for tk in ticks)
+                center = (x0, y0)
+                ticks = await loop.follow(circle(center, z, c0), 3.0 + LAP)
+                out["circle"] = rms(track_error(tk) for tk in ticks if tk.t - ticks[0].t > 3.0)
+                if not short:
+                    phase = W * (3.0 + LAP)
+                    ticks = await loop.follow(circle(center, z, c0, phase), LAP, pose_filter=Latency(0.020, 0.01))
+                    out["latency"] = rms(track_error(tk) for tk in ticks if tk.t - ticks[0].t > 1.0)
+                    out["latency_max"] = max(track_error(tk) for tk in ticks)
+                    phase += W * LAP
+                    start = loop.clock() + 3.0
+                    ticks = await loop.follow(circle(center, z, c0, phase), 8.0, pose_filter=Loss(start, 0.5))
+                    lost = [tk for tk in ticks if start <= tk.t < start + 0.5]
+                    out["loss_frames_used"] = sum(tk.pose is not None for tk in lost)
+                    out["loss_max"] = max(track_error(tk) for tk in ticks if tk.t >= start)
+                    out["loss_after"] = rms(track_error(tk) for tk in ticks if tk.t >= start + 3.5)
+                    out["loss_before"] = rms(track_error(tk) for tk in ticks if tk.t < start)
+                    here = ticks[-1].setpoint.position
+                    await loop.follow(hold(here, c0), 1.5)
+                    ticks = await loop.follow(hold(here, wrap_pi(c0 + math.pi / 2)), 3.0)
+                    out["course"] = course_score(ticks, c0, c0 + math.pi / 2)
+                    out["course_drift"] = max(math.dist(tk.truth.position, here) for tk in ticks)
+                    before = wrap_pi(c0 + math.radians(150))
+                    await loop.follow(hold(here, before), 2.5)
+                    after = wrap_pi(before + math.radians(60))  # across +-180 when c0 ~ 0
+                    ticks = await loop.follow(hold(here, after), 3.0)
+                    out["across"] = course_score(ticks, before, after)
+                    out["across_crosses"] = (abs(before) > math.pi / 2 and abs(after) > math.pi / 2
+                                             and before * after < 0)
+            finally:
+                loop.stop()
+                await runner
+        out["fault"] = loop.fault
+        out["dropped"], out["late"], out["ticks"] = loop.dropped, loop.late_ticks, len(loop.ticks)
+        await vehicle.land()
+    finally:
+        poses.close()
+        await vehicle.close()
+    return out
+
+
+@pytest.fixture(scope="module")
+def sitl_config(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sitl")
+    (d / "sitl.toml").write_text("[ardupilot]\nready_delay_s = 0.2\n[px4]\nready_delay_s = 0.2\n")
+    return d
+
+
+@pytest.fixture(scope="module")
+def ardupilot_flights(sitl_config):
+    """Both controllers' flights on two ArduPilot fakes at once: {name: scores}."""
+    fakes = {name: FakeProcess("ardupilot", sitl_config) for name in CONTROLLERS}
+    try:
+        async def both():
+            cfgs = {name: replace(load_control_config(), controller=name) for name in CONTROLLERS}
+            results = await asyncio.gather(*(fly_everything(fakes[n].url, cfgs[n]) for n in CONTROLLERS))
+            return dict(zip(CONTROLLERS, results))
+        results = asyncio.run(asyncio.wait_for(both(), 150))
+    finally:
+        for f in fakes.values():
+            f.close()
+    for name, r in results.items():
+        print(f"\nardupilot {name}: {r}")
+    return results
+
+
+def check_flight(r: dict) -> None:
+    assert r["fault"] is None, r["fault"]
+    assert r["dropped"] + r["late"] < 0.10 * r["ticks"], r  # the loop really ran at 50 Hz
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_2m_step_settles_within_5_percent_in_3_s_under_10_percent_overshoot(ardupilot_flights, name):
+    r = ardupilot_flights[name]
+    check_flight(r)
+    overshoot, settle = r["step"]
+    assert overshoot < 0.10 and settle < 3.0, (overshoot, settle)
+    assert r["step_cross_axis"] < 0.10
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_circle_rms_under_10_cm(ardupilot_flights, name):
+    assert ardupilot_flights[name]["circle"] < 0.10
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_circle_with_20_ms_latency_and_1_cm_noise_under_15_cm(ardupilot_flights, name):
+    r = ardupilot_flights[name]
+    assert r["latency"] < 0.15 and r["latency_max"] < 0.30, r
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_half_a_second_of_mocap_loss_stays_within_30_cm_and_recovers(ardupilot_flights, name):
+    r = ardupilot_flights[name]
+    assert r["loss_frames_used"] == 0  # it really flew blind
+    assert r["loss_max"] < 0.30, r
+    assert r["loss_after"] < max(0.10, 1.5 * r["loss_before"]), r
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_90_degree_course_step_settles_under_2_s(ardupilot_flights, name):
+    r = ardupilot_flights[name]
+    settle, lo, hi = r["course"]
+    assert settle < 2.0, r["course"]
+    assert lo > -0.05 and hi < math.pi / 2 * 1.10  # one way, under 10 % overshoot
+    assert r["course_drift"] < 0.15
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_course_step_across_180_degrees_goes_the_short_way(ardupilot_flights, name):
+    r = ardupilot_flights[name]
+    assert r["across_crosses"]
+    settle, lo, hi = r["across"]
+    # +60 deg through +-180: never turned the long way (-300 deg), settled
+    assert lo > -math.radians(5) and hi < math.radians(66), r["across"]
+    assert settle < 2.0, r["across"]
+
+
+# --- PX4: thrust, on the PX4 airframe (strong drag) identified first ---------------------
+
+
+#: The PID tuned for the PX4 airframe (in config, as a user would for this vehicle): its drag
+#: (tau ~1.2 s) must come from the velocity loop, the shipped gains suit a drag-free airframe.
+PX4_PID = dict(pid_pos_p=2.5, pid_vel_p=6.0, pid_vel_i=4.0, pid_vel_imax=2.0)
+PX4_PLAN = (StepTest("pitch", -math.radians(5), 1.2, 2.0), StepTest("pitch", math.radians(5), 1.2, 2.0),
+            StepTest("roll", math.radians(5), 1.2, 2.0), StepTest("roll", -math.radians(5), 1.2, 2.0))
+
+
+@pytest.fixture(scope="module")
+def px4_flights(sitl_config, tmp_path_factory):
+    """Identify the PX4 airframe's translation (the default model is the ArduPilot one's),
+    then the 2 m step and the circle on thrust, both controllers at once."""
+    log = tmp_path_factory.mktemp("px4") / "steps.jsonl"
+    fake = FakeProcess("px4", sitl_config)
+    try:
+        asyncio.run(asyncio.wait_for(fly_step_tests(fake.url, log, plan=PX4_PLAN, slack=SLACK), 60))
+    finally:
+        fake.close()
+    fits = identify(read_log(log).records)
+    model = fits["translation"].values()
+    fakes = {name: FakeProcess("px4", sitl_config) for name in CONTROLLERS}
+    try:
+        async def both():
+            cfgs = {n: replace(load_control_config(), controller=n, thrust_mode=True, hover_thrust=0.5, **model,
+                               **(PX4_PID if n == "pid" else {}))
+                    for n in CONTROLLERS}
+            results = await asyncio.gather(*(fly_everything(fakes[n].url, cfgs[n], short=True) for n in CONTROLLERS))
+            return dict(zip(CONTROLLERS, results))
+        results = asyncio.run(asyncio.wait_for(both(), 90))
+    finally:
+        for f in fakes.values():
+            f.close()
+    print(f"\npx4 identified: {fits['translation'].describe()}")
+    for name, r in results.items():
+        print(f"px4 {name}: {r}")
+    return fits, results
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_px4_thrust_step_and_circle(px4_flights, name):
+    fits, results = px4_flights
+    tr = fits["translation"]
+    assert 0.5 < tr.tau < 1.5  # SIH-like drag: 1.6 N s/m on 1.5 kg (plus the quadratic part)
+    r = results[name]
+    check_flight(r)
+    overshoot, settle = r["step"]
+    assert overshoot < 0.10 and settle < 3.0, (overshoot, settle)
+    assert r["circle"] < 0.10, r["circle"]
