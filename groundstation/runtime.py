@@ -137,7 +137,8 @@ def framing_of(camera: Camera, position: Vec3, orientation: Orientation, subject
         if depth <= 0 or not math.isfinite(sx) or not math.isfinite(sy):
             return 2.0, False, screen
         screen[name] = (sx, sy)
-        err2 += (sx - tx) ** 2 + (sy - ty) ** 2
+        # off the image the distance saturates: 2 (a frame's width) per axis at most
+        err2 += min(2.0, abs(sx - tx)) ** 2 + min(2.0, abs(sy - ty)) ** 2
     return math.sqrt(err2 / len(targets)), inside, screen
 
 
@@ -195,6 +196,7 @@ class DroneLoop:
         self.hint: Any = None
         self.failure: str | None = None
         self._restarting = False
+        self._landing = False
 
     # -- commands -----------------------------------------------------------------
 
@@ -315,39 +317,41 @@ class DroneLoop:
         status = self.vehicle.status
         decision = st.supervise(self, t, world, pose, status)
         command = setpoint = goal = None
-        if self.phase == "flying" and self.stream is not None and self.stream_fault is None:
-            if decision == "stop-streaming":
-                asyncio.get_running_loop().create_task(self.close_stream())
-            elif decision == "land":
+        if self.phase == "flying" and decision == "land":
+            if not self._landing:
+                self._landing = True
                 asyncio.get_running_loop().create_task(self._safe_land())
-            else:
-                if self.estimator is None and pose is not None:
-                    self.estimator = StateEstimator(self.control_config, pose)
-                if decision == "fly" and self.estimator is not None:
-                    try:
-                        setpoint, accel, goal = self._navigate(t, world)
-                        est = self.estimator.step(t, self.last_command, pose)
-                        command = self.controller.command(t, est, setpoint, accel)
-                        self.failure = None
-                    except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
-                        self.failure = f"{type(exc).__name__}: {exc}"
-                        command = setpoint = goal = None
-                if command is None:  # hold: level, zero climb (never a repeated stale setpoint)
-                    command = AttitudeCommand(t, 0.0, 0.0, 0.0, 0.0, self._hover_thrust())
-                    if self.estimator is not None:
-                        self.estimator.step(t, command, pose)
-                command = self._with_yaw(command)
+        elif self.phase == "flying" and decision == "stop-streaming":
+            if self.stream is not None:
+                asyncio.get_running_loop().create_task(self.close_stream())
+        elif self.phase == "flying" and self.stream is not None and self.stream_fault is None:
+            if self.estimator is None and pose is not None:
+                self.estimator = StateEstimator(self.control_config, pose)
+            if decision == "fly" and self.estimator is not None:
                 try:
-                    self.stream.send(self._wall_stamped(command))
-                except Exception as exc:  # noqa: BLE001 - StreamStopped: the driver holds
-                    if self.stream_fault is None:
-                        self.stream_fault = str(exc)
-                    command = None
-                self.last_command = command
-                if setpoint is not None:
-                    self.last_setpoint = setpoint
-                if goal is not None:
-                    self.last_goal = goal
+                    setpoint, accel, goal = self._navigate(t, world)
+                    est = self.estimator.step(t, self.last_command, pose)
+                    command = self.controller.command(t, est, setpoint, accel)
+                    self.failure = None
+                except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
+                    self.failure = f"{type(exc).__name__}: {exc}"
+                    command = setpoint = goal = None
+            if command is None:  # hold: level, zero climb (never a repeated stale setpoint)
+                command = AttitudeCommand(t, 0.0, 0.0, 0.0, 0.0, self._hover_thrust())
+                if self.estimator is not None:
+                    self.estimator.step(t, command, pose)
+            command = self._with_yaw(command)
+            try:
+                self.stream.send(self._wall_stamped(command))
+            except Exception as exc:  # noqa: BLE001 - StreamStopped: the driver holds
+                if self.stream_fault is None:
+                    self.stream_fault = str(exc)
+                command = None
+            self.last_command = command
+            if setpoint is not None:
+                self.last_setpoint = setpoint
+            if goal is not None:
+                self.last_goal = goal
         elif self.phase == "flying" and self.stream_fault is not None and decision == "fly" \
                 and status.link_ok and not self._restarting:
             self._restarting = True
@@ -387,12 +391,13 @@ class DroneLoop:
         return loop.hover.value if loop is not None else self.control_config.hover_thrust
 
     async def _safe_land(self) -> None:
-        if self.phase != "flying":
-            return
         try:
-            await self.land()
+            if self.phase == "flying":
+                await self.land()
         except Exception as exc:  # noqa: BLE001
             self.station.event(self.name, "error", f"land failed: {exc}")
+        finally:
+            self._landing = False
 
     def _with_yaw(self, cmd: AttitudeCommand) -> AttitudeCommand:
         """Integrate the yaw target here, in station time (the driver's clock is wall time)."""
