@@ -941,6 +941,14 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    ui_opts = None
+    if getattr(args, "ui", False):
+        from groundstation.ui import UiError, ui_options
+        try:
+            ui_opts = ui_options(args)
+        except UiError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log_path = Path(args.log) if args.log else default_log_path(cfg, "fly")
 
@@ -956,10 +964,10 @@ def run(args: argparse.Namespace) -> int:
             rt.serve_zenoh()
         await rt.start()
         ui = None
-        if getattr(args, "ui", False):
+        if ui_opts is not None:
             from groundstation.ui import serve_ui
-            ui = asyncio.get_running_loop().create_task(serve_ui(rt, host=args.ui_host, port=args.ui_port,
-                                                                 token=args.ui_token))
+            ui = asyncio.get_running_loop().create_task(
+                serve_ui(rt, **ui_opts, on_ready=lambda url: print(f"web interface: {url}", flush=True)))
         try:
             if args.script:
                 text = Path(args.script).read_text(encoding="utf-8")

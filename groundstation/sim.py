@@ -425,18 +425,27 @@ def run(args: argparse.Namespace) -> int:
         summary["flight_log"] = str(log_path)
         print(json.dumps(summary) if args.json else format_summary(summary))
         return 0
-    return asyncio.run(_interactive(args, log_path, script))
+    ui_opts = None
+    if getattr(args, "ui", False):
+        from groundstation.ui import UiError, ui_options
+        try:
+            ui_opts = ui_options(args)
+        except UiError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    return asyncio.run(_interactive(args, log_path, script, ui_opts))
 
 
-async def _interactive(args: argparse.Namespace, log_path: Path, script: str | None) -> int:
+async def _interactive(args: argparse.Namespace, log_path: Path, script: str | None,
+                       ui_opts: dict | None) -> int:
     from groundstation.operator import parse_script, run_prompt, run_script
     async with Simulation(args.scenario, speed=args.speed, seed=args.seed, config_dir=args.config,
                           log_path=log_path, interpolation=args.interpolation) as sim:
         ui = None
-        if getattr(args, "ui", False):
+        if ui_opts is not None:
             from groundstation.ui import serve_ui
-            ui = asyncio.get_running_loop().create_task(serve_ui(sim.runtime, host=args.ui_host, port=args.ui_port,
-                                                                 token=args.ui_token))
+            ui = asyncio.get_running_loop().create_task(
+                serve_ui(sim.runtime, **ui_opts, on_ready=lambda url: print(f"web interface: {url}", flush=True)))
         try:
             if script is not None:
                 await run_script(sim.runtime, parse_script(script, args.script), sim.clock)
