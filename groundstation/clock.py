@@ -11,7 +11,6 @@ changes the time of everything at once.
 from __future__ import annotations
 
 import asyncio
-import heapq
 import selectors
 import time
 
@@ -49,6 +48,33 @@ class Clock:
 
     async def sleep_until(self, t: float) -> None:
         await asyncio.sleep(max(0.0, self.to_monotonic(t) - monotonic()))
+
+
+class ClockOffset:
+    """Maps a remote clock (Motive's frame timestamp, a zenoh publisher's monotonic time)
+    onto ours (sans-IO; one per source).
+
+    Two clocks share no origin. The offset is the smallest ``receipt - t_remote`` seen (the
+    least-delayed sample bounds the true offset), so stamps keep the source's spacing free
+    of network and scheduling jitter. A jump of more than ``reset_s`` (s) above that
+    minimum (the source restarted) starts afresh; with ``window_s`` the minimum is taken
+    over that many seconds of receipts only, so slow drift between the clocks is followed.
+    """
+
+    def __init__(self, reset_s: float = 1.0, window_s: float | None = None):
+        self.reset_s = reset_s
+        self.window_s = window_s
+        self.offset: float | None = None
+        self._since = 0.0
+
+    def local(self, t_remote: float, receipt: float) -> float:
+        """The local time (s) of a remote time ``t_remote`` received at ``receipt``."""
+        d = receipt - t_remote
+        stale = self.window_s is not None and receipt - self._since > self.window_s
+        if self.offset is None or d < self.offset or d - self.offset > self.reset_s or stale:
+            self.offset = d
+            self._since = receipt
+        return t_remote + self.offset
 
 
 class _VirtualSelector(selectors.DefaultSelector):  # type: ignore[misc, valid-type]
@@ -106,4 +132,4 @@ def run_virtual(coro, start: float = 1000.0):
             loop.close()
 
 
-__all__ = ["Clock", "VirtualTimeLoop", "monotonic", "run_virtual", "heapq"]
+__all__ = ["Clock", "ClockOffset", "VirtualTimeLoop", "monotonic", "run_virtual"]

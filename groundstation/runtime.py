@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from groundstation import frames
-from groundstation.clock import Clock, monotonic
+from groundstation.clock import Clock, ClockOffset, monotonic
 from groundstation.config import Config, ConfigError, load_config, load_raw, number
 from groundstation.control import make_controller
 from groundstation.control.estimator import StateEstimator
@@ -742,9 +742,16 @@ class Runtime:
         if url.startswith("natnet://"):
             from mocap.natnet import NatNetClient
             host, _, port = url[len("natnet://"):].partition(":")
+            offset = ClockOffset(reset_s=1.0, window_s=10.0)
             async with NatNetClient(host or "127.0.0.1", int(port) if port else 1510, timeout_s=5.0) as client:
                 async for frame in client.frames():
-                    self.feed(self.station_frame(frame))
+                    # Motive's own frame time, mapped onto ours: the exposure spacing without
+                    # this process's receive jitter (a velocity from jittered stamps is noise)
+                    received = self.clock.from_monotonic(frame.t)
+                    timing = getattr(frame, "timing", None)
+                    stamp = timing.timestamp if timing is not None and timing.timestamp else None
+                    t = offset.local(stamp, received) if stamp is not None else received
+                    self.feed(PoseFrame(t, {n: replace(p, t=t) for n, p in frame.bodies.items()}))
         elif url == "zenoh":
             from mocap.zenoh import PoseSubscriber, load_zenoh_config
             cfg = load_zenoh_config(self.config_dir)
@@ -933,6 +940,15 @@ def default_log_path(cfg: StationConfig, kind: str) -> Path:
     return Path(cfg.log_dir) / f"{kind}-{time.strftime('%Y%m%d-%H%M%S')}.gslog"
 
 
+def checked_ui_options(args: argparse.Namespace) -> dict | None:
+    """``serve_ui`` options for ``--ui`` (None without it); a bad host, port or token raises
+    ValueError before anything starts."""
+    if not getattr(args, "ui", False):
+        return None
+    from groundstation.ui import ui_options
+    return ui_options(args)
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         cfg = load_station_config(args.config)
@@ -941,14 +957,11 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    ui_opts = None
-    if getattr(args, "ui", False):
-        from groundstation.ui import UiError, ui_options
-        try:
-            ui_opts = ui_options(args)
-        except UiError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+    try:
+        ui_opts = checked_ui_options(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log_path = Path(args.log) if args.log else default_log_path(cfg, "fly")
 

@@ -28,8 +28,8 @@ from typing import Any, Sequence
 
 from groundstation.config import ConfigError, load_config
 from groundstation.framing.placement import eye_point
-from groundstation.runtime import (Clock, DroneConfig, Runtime, connect_station, default_log_path,
-                                   load_station_config)
+from groundstation.runtime import (Clock, DroneConfig, Runtime, checked_ui_options, connect_station,
+                                   default_log_path, load_station_config)
 from groundstation.telemetry import Telemetry
 
 READY_TIMEOUT_S = 20.0
@@ -425,14 +425,11 @@ def run(args: argparse.Namespace) -> int:
         summary["flight_log"] = str(log_path)
         print(json.dumps(summary) if args.json else format_summary(summary))
         return 0
-    ui_opts = None
-    if getattr(args, "ui", False):
-        from groundstation.ui import UiError, ui_options
-        try:
-            ui_opts = ui_options(args)
-        except UiError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+    try:
+        ui_opts = checked_ui_options(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return asyncio.run(_interactive(args, log_path, script, ui_opts))
 
 

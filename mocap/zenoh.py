@@ -42,6 +42,7 @@ from typing import AsyncIterator, Callable, Iterable
 
 import zenoh
 
+from groundstation.clock import ClockOffset
 from groundstation.config import ConfigError, load_raw
 from groundstation.types import Pose, PoseFrame
 
@@ -195,28 +196,6 @@ class PosePublisher:
 
 
 # --- subscriber --------------------------------------------------------------
-
-
-class ClockOffset:
-    """Maps a publisher's monotonic time onto ours (sans-IO; one per body).
-
-    Monotonic clocks of two hosts share no origin. The offset is the smallest
-    ``receipt - t_remote`` seen (the least-delayed sample bounds the true offset), so
-    poses keep their source spacing free of network jitter; a jump of more than
-    ``reset_s`` (s) above that minimum (the publisher restarted) starts afresh.
-    """
-
-    def __init__(self, reset_s: float = 1.0):
-        self.reset_s = reset_s
-        self.offset: float | None = None
-
-    def local(self, t_remote: float, receipt: float) -> float:
-        """The local time (s) of a remote time ``t_remote`` received at ``receipt``."""
-        d = receipt - t_remote
-        if self.offset is None or d < self.offset or d - self.offset > self.reset_s:
-            self.offset = d
-        return t_remote + self.offset
-
 
 
 @dataclass
