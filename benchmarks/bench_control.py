@@ -1,7 +1,11 @@
 """Benchmark: one controller step per drone (estimate + feedback), median and p99.
 
 Not a test. Writes benchmarks/results/control.json and prints it. Aim (issue 5): under
-100 microseconds median for one step of one drone.
+100 microseconds median for one step of one drone. The estimator is filterpy's
+KalmanFilter (its predict and update), with the numpy overhead around it removed: a
+constant input matrix fed the world-frame input (exactly the time-variant model),
+preallocated input/measurement arrays, closed-form inverses of the 1x1/2x2 innovation
+covariances (filterpy's ``inv`` hook). One frame in seven is missing (predict only).
 
     python benchmarks/bench_control.py
 """
@@ -31,21 +35,25 @@ def bench(controller_name: str) -> dict:
     est = StateEstimator(cfg, Pose.from_heading(0.0, (0.0, 0.0, 1.5), 0.0))
     ctl = make_controller(cfg)
     cmd = None
-    samples = []
+    samples, est_ns = [], []
     dt = cfg.dt
     for k in range(STEPS):
         t = (k + 1) * dt
         a = 0.5 * t  # a 1 m/s circle of 2 m radius, seen by a noisy mocap
-        pose = Pose.from_heading(t, (2 * math.cos(a) + rng.gauss(0, 0.001), 2 * math.sin(a) + rng.gauss(0, 0.001),
-                                     1.5), a + math.pi / 2)
+        pose = None if k % 7 == 3 else Pose.from_heading(
+            t, (2 * math.cos(a) + rng.gauss(0, 0.001), 2 * math.sin(a) + rng.gauss(0, 0.001), 1.5), a + math.pi / 2)
         sp = NavSetpoint(t, (2 * math.cos(a), 2 * math.sin(a), 1.5), (-math.sin(a), math.cos(a), 0.0),
                          a + math.pi / 2)
         t0 = time.perf_counter_ns()
         state = est.step(t, cmd, pose)
+        t1 = time.perf_counter_ns()
         cmd = ctl.command(t, state, sp)
         samples.append(time.perf_counter_ns() - t0)
+        est_ns.append(t1 - t0)
     us = sorted(s / 1000.0 for s in samples)
-    return {"median_us": statistics.median(us), "p99_us": us[int(0.99 * len(us))], "steps": len(us)}
+    return {"median_us": statistics.median(us), "p99_us": us[int(0.99 * len(us))], "steps": len(us),
+            "estimate_median_us": statistics.median(est_ns) / 1000.0,
+            "feedback_median_us": statistics.median(a - b for a, b in zip(samples, est_ns)) / 1000.0}
 
 
 def main(argv: list[str]) -> int:

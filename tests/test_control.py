@@ -205,6 +205,22 @@ def test_estimator_converges_on_noisy_positions_and_survives_dropped_frames():
     assert s.course == pytest.approx(2.0, abs=0.01)
 
 
+@given(c=st.floats(-math.pi, math.pi), pitch=st.floats(-0.3, 0.3), roll=st.floats(-0.3, 0.3),
+       v=st.tuples(st.floats(-2, 2), st.floats(-2, 2)))
+@settings(max_examples=40, deadline=None)
+def test_estimator_prediction_is_the_time_variant_model(c, pitch, roll, v):
+    """The estimator rotates u_b into the world and uses B0 (x) I: the same as F x + B_k u_b
+    with B_k = B0 (x) R(c_k) of translation_model."""
+    cfg = ControlConfig(tau=0.7, k=0.9)
+    est = StateEstimator(cfg, Pose.from_heading(0.0, (1.0, 2.0, 1.0), c))
+    est.translation.x[:, 0] = (1.0, v[0], 2.0, v[1])
+    x0 = est.translation.x.copy()
+    est.predict(AttitudeCommand(0.0, roll, pitch, 0.0, 0.0))
+    F, B = translation_model(cfg.dt, cfg.tau, cfg.k, c)
+    u_b = np.array(body_accel_from_attitude(roll, pitch))
+    assert est.translation.x[:, 0] == pytest.approx(F @ x0[:, 0] + B @ u_b, abs=1e-12)
+
+
 def test_estimator_ignores_late_frames_and_wraps_the_course():
     cfg = ControlConfig()
     est = StateEstimator(cfg, Pose.from_heading(0.0, (0, 0, 1), math.radians(179)))

@@ -19,7 +19,7 @@ from scipy.linalg import solve_discrete_are
 
 from groundstation.control.estimator import EstimatedState
 from groundstation.control.models import (ControlConfig, HoverThrust, course_model, first_order_axis,
-                                          rotation, vertical_model)
+                                          vertical_model)
 from groundstation.frames import wrap_pi
 from groundstation.types import AttitudeCommand, NavSetpoint, Vec3
 
@@ -55,7 +55,8 @@ def attitude_from_world_accel(a_world: tuple[float, float], course: float, g: fl
     """Aviation (roll, pitch) (rad) for a horizontal world acceleration (m/s^2) at ``course``
     (rad): u_b = R(c)' a, saturated, then pitch = atan(-a_fwd/g), roll = atan(-a_left/g)
     (forward needs nose down, left needs left side down). Also returns the saturated u_b."""
-    fwd, left = (rotation(course).T @ np.asarray(a_world, dtype=float)).tolist()
+    cc, sc = math.cos(course), math.sin(course)  # R(c)' a, in scalars (this runs every tick)
+    fwd, left = cc * a_world[0] + sc * a_world[1], -sc * a_world[0] + cc * a_world[1]
     fwd, left = saturate_body_accel((fwd, left), g, max_tilt)
     return math.atan(-left / g), math.atan(-fwd / g), (fwd, left)
 
@@ -91,14 +92,15 @@ class LqrController:
 
     def __init__(self, cfg: ControlConfig) -> None:
         self.cfg = cfg
+        # gains as Python floats: numpy scalar arithmetic is slow in the 50 Hz tick
         A, B = first_order_axis(cfg.dt, cfg.tau, cfg.k)
-        self.L = dlqr(A, B, np.diag([cfg.lqr_q_pos, cfg.lqr_q_vel]), np.array([[cfg.lqr_r]])).ravel()
+        self.L = dlqr(A, B, np.diag([cfg.lqr_q_pos, cfg.lqr_q_vel]), np.array([[cfg.lqr_r]])).ravel().tolist()
         self.e_max = cfg.max_speed * self.L[1] / self.L[0]  # m, position error at max_speed
         Ac, Bc = course_model(cfg.dt, cfg.tau_course, cfg.k_course)
         self.L_course = dlqr(Ac, Bc, np.diag([cfg.lqr_q_course, cfg.lqr_q_course_rate]),
-                             np.array([[cfg.lqr_r_course]])).ravel()
+                             np.array([[cfg.lqr_r_course]])).ravel().tolist()
         Az, Bz = vertical_model(cfg.dt, cfg.tau_climb, cfg.k_climb)
-        self.L_z = dlqr(Az, Bz, np.diag([cfg.lqr_q_z, cfg.lqr_q_vz]), np.array([[cfg.lqr_r_z]])).ravel()
+        self.L_z = dlqr(Az, Bz, np.diag([cfg.lqr_q_z, cfg.lqr_q_vz]), np.array([[cfg.lqr_r_z]])).ravel().tolist()
         self.thrust_loop = ThrustLoop(cfg)
 
     def command(self, t: float, est: EstimatedState, sp: NavSetpoint, accel: Vec3 = (0.0, 0.0, 0.0),

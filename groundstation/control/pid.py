@@ -13,7 +13,7 @@ import math
 
 from groundstation.control.estimator import EstimatedState
 from groundstation.control.feedback import ThrustLoop, attitude_from_world_accel, clamp, course_error
-from groundstation.control.models import ControlConfig, rotation
+from groundstation.control.models import ControlConfig
 from groundstation.types import AttitudeCommand, NavSetpoint, Vec3
 
 
@@ -42,7 +42,8 @@ class PidController:
         d = [0.0, 0.0] if self._prev_err is None else [(err[i] - self._prev_err[i]) / dt for i in range(2)]
         a_unsat = [accel[i] + cfg.pid_vel_p * err[i] + self.integral[i] + cfg.pid_vel_d * d[i] for i in range(2)]
         roll, pitch, u_b = attitude_from_world_accel((a_unsat[0], a_unsat[1]), est.course, cfg.g, cfg.max_tilt)
-        a_sat = (rotation(est.course) @ u_b).tolist()
+        cc, sc = math.cos(est.course), math.sin(est.course)
+        a_sat = (cc * u_b[0] - sc * u_b[1], sc * u_b[0] + cc * u_b[1])  # R(c) u_b
         # anti-windup: integrate only while unsaturated, or when it unwinds
         saturated = math.hypot(a_sat[0] - a_unsat[0], a_sat[1] - a_unsat[1]) > 1e-9
         for i in range(2):
