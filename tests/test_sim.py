@@ -1,0 +1,162 @@
+"""End to end: ``groundstation sim`` over real MAVLink (TCP) and NatNet (UDP) sockets.
+
+The world (SITL fake, NatNet fake, scripted actors) runs in its own process; this test's
+process is the ground station, exactly as ``fly`` runs it. Faster than real time
+(``SPEED``); every number is in scene time. Fault tests inject through the world's
+stdin (fakes/world.py) or stall this process's own loop, and read the flight log.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from groundstation.flightlog import read_log
+from groundstation.sim import Simulation, run_simulation
+
+SPEED = 2.0
+SCENARIOS = ["paper-1", "paper-2", "paper-3"]  # paper-4: see tests/test_closed_loop_paper.py
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_the_papers_experiments_keep_the_actors_framed_and_safe(scenario, tmp_path):
+    log = tmp_path / f"{scenario}.gslog"
+    s = asyncio.run(run_simulation(scenario, script=None, speed=SPEED, log_path=log))
+    print(json.dumps({k: v for k, v in s.items() if k not in ("replies", "events")}))
+    assert all(r["ok"] for r in s["replies"]), s["replies"]
+    assert s["in_frame_ratio"] >= 0.97, s
+    assert s["framing_error_rms"] < 0.2, s
+    assert s["min_actor_distance_m"] >= 1.0 - 0.05, s  # the safety radius, with the tracking error
+    assert not s["left_arena"], s
+    assert s["tracking_error_rms_m"] < 0.3, s
+    kinds = {r["kind"] for r in read_log(log).records}
+    assert {"header", "tick", "operator"} <= kinds
+
+
+async def _airborne(sim: Simulation, height: float = 1.5) -> None:
+    rt = sim.runtime
+    reply = await rt.execute(f"takeoff {height}")
+    assert reply.ok, reply
+    for _ in range(400):
+        tel = rt.telemetry("D1")
+        if tel is not None and tel.position is not None and tel.position[2] > height - 0.1:
+            return
+        await sim.clock.sleep(0.05)
+    raise AssertionError(f"never reached {height} m: {rt.telemetry('D1')}")
+
+
+def _events(sim: Simulation) -> list[str]:
+    return [f"{lvl}: {msg}" for _, _, lvl, msg in sim.runtime.events]
+
+
+def _fly_fault(tmp_path, inject, seconds: float = 3.0):
+    """Take off, hover, run ``inject(sim)``, fly ``seconds`` more; events, phase, log records."""
+    log = tmp_path / "fault.gslog"
+
+    async def body():
+        async with Simulation("paper-1", speed=SPEED, log_path=log) as sim:
+            await _airborne(sim)
+            await sim.clock.sleep(1.0)
+            await inject(sim)
+            await sim.clock.sleep(seconds)
+            d = sim.runtime.drone_loops["D1"]
+            return _events(sim), d.phase, sim.runtime.telemetry("D1")
+
+    events, phase, tel = asyncio.run(asyncio.wait_for(body(), 120))
+    logged = [r["message"] for r in read_log(log).records if r["kind"] == "event"]
+    return events, phase, tel, logged
+
+
+def _occlude(ms: int):
+    async def inject(sim):
+        answer = await sim.world_control(f"occlude drone1 {ms / 1000 * 1:.3f}")
+        assert answer.startswith("ok"), answer
+    return inject
+
+
+def test_a_50_ms_mocap_drop_keeps_flying(tmp_path):
+    events, phase, tel, _ = _fly_fault(tmp_path, _occlude(50), 2.0)
+    assert phase == "flying" and tel.safety == "ok"
+    assert not any("landing" in e for e in events), events
+
+
+def test_a_200_ms_mocap_drop_holds_then_flies_on(tmp_path):
+    events, phase, tel, logged = _fly_fault(tmp_path, _occlude(200), 2.0)
+    assert any("mocap lost" in e and "holding" in e for e in events), events
+    assert any("mocap back" in e for e in events), events
+    assert phase == "flying" and tel.safety == "ok"
+    assert any("mocap lost" in m for m in logged)
+
+
+def test_a_1000_ms_mocap_drop_holds_then_lands(tmp_path):
+    events, phase, tel, logged = _fly_fault(tmp_path, _occlude(1000), 4.0)
+    assert any("holding" in e for e in events) and any("landing" in e for e in events), events
+    assert phase in ("landing", "ground")
+    assert any("landing" in m for m in logged)
+
+
+@pytest.mark.parametrize("kind", ["nan", "freeze"])
+def test_a_nan_or_frozen_drone_pose_holds_then_lands(tmp_path, kind):
+    async def inject(sim):
+        assert (await sim.world_control(f"{kind} drone1 2.0")).startswith("ok")
+    events, phase, tel, logged = _fly_fault(tmp_path, inject, 4.0)
+    assert any("landing" in e for e in events), events
+    assert phase in ("landing", "ground")
+
+
+def test_autopilot_link_loss_stops_streaming_and_says_what_the_autopilot_does(tmp_path):
+    async def inject(sim):
+        assert (await sim.world_control("link D1 down")).startswith("ok")
+    events, phase, tel, logged = _fly_fault(tmp_path, inject, 8.0)  # the link-loss timeout is 3 wall s
+    assert any("link lost" in e and "GUIDED_NOGPS" in e for e in events), events
+    assert any("link lost" in m for m in logged)
+
+
+def test_an_event_loop_stall_of_100_ms_holds_then_resumes(tmp_path):
+    async def inject(sim):
+        time.sleep(0.1)  # the whole ground station stops for 100 ms (wall)
+    events, phase, tel, logged = _fly_fault(tmp_path, inject, 2.0)
+    assert any("stream stopped" in e for e in events), events
+    assert any("resumed" in e for e in events), events
+    assert phase == "flying"
+    assert any("stream stopped" in m for m in logged)
+
+
+def test_low_battery_lands(tmp_path):
+    async def inject(sim):
+        assert (await sim.world_control("battery D1 0.1")).startswith("ok")
+    events, phase, tel, logged = _fly_fault(tmp_path, inject, 3.0)
+    assert any("battery" in e and "landing" in e for e in events), events
+    assert phase in ("landing", "ground")
+
+
+def test_a_bad_line_is_refused_and_the_shot_keeps_flying(tmp_path):
+    async def body():
+        async with Simulation("paper-1", speed=SPEED, log_path=tmp_path / "bad.gslog") as sim:
+            rt = sim.runtime
+            await _airborne(sim, 1.6)
+            assert (await rt.execute("MS on A front")).ok
+            await sim.clock.sleep(1.0)
+            shot = rt.telemetry("D1").shot
+            bad = [await rt.execute(line) for line in ("MS on Z", "XS on A", "D7: land", "takeoff -1", "kill")]
+            await sim.clock.sleep(0.5)
+            return shot, bad, rt.telemetry("D1")
+
+    shot, bad, tel = asyncio.run(asyncio.wait_for(body(), 120))
+    assert shot == "MS on A front" and tel.shot == shot and tel.armed
+    assert [r.ok for r in bad] == [False] * 5
+    assert "Z" in bad[0].message and "D7" in bad[2].message and "confirm" in bad[4].message
+
+
+def test_sim_list_and_json_from_the_command_line():
+    out = subprocess.run([sys.executable, "-m", "groundstation", "sim", "--list"], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and all(s in out.stdout for s in SCENARIOS + ["paper-4"])
+    out = subprocess.run([sys.executable, "-m", "groundstation", "sim", "--scenario", "nope", "--json"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "nope" in out.stderr and "paper-1" in out.stderr
