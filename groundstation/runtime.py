@@ -230,10 +230,19 @@ class DroneLoop:
         self.stream = v.attitude_stream(st.cfg.rate_hz * st.clock.speed, slack=st.stream_slack,
                                         on_stop=self._on_stream_stop)
         await self.stream.__aenter__()
+        self.phase = "arming"  # the stream idles (level, no thrust) until the motors are armed
+        try:
+            if px4:  # OFFBOARD needs the stream first (TECHNICAL_NOTES 7.3a)
+                await v.set_mode("OFFBOARD")
+                await self._arm()
+        except BaseException:
+            self.phase = "ground"
+            await self.close_stream()
+            raise
+        self.controller = make_controller(self.control_config)  # fresh hover-thrust estimate
+        self.estimator = StateEstimator(self.control_config, self.drone_pose(st.world(st.clock.now())) or pose)
+        self.last_command = None
         self.phase = "flying"
-        if px4:
-            await v.set_mode("OFFBOARD")
-            await self._arm()
         return f"{self.name}: taking off to {height:.2f} m"
 
     async def _arm(self) -> None:
@@ -249,7 +258,8 @@ class DroneLoop:
                 return
             except CommandError as exc:
                 text = str(exc)
-                if "PreArm" not in text and "pre-arm" not in text.lower() or st.clock.now() > end:
+                booting = exc.result in (1, 4) or any(w in text.lower() for w in ("prearm", "pre-arm", "arming denied"))
+                if not booting or st.clock.now() > end:  # 1 TEMPORARILY_REJECTED, 4 FAILED
                     raise
                 if not said:
                     st.event(self.name, "info", f"waiting for the autopilot's pre-arm checks: {text}")
@@ -352,6 +362,12 @@ class DroneLoop:
                 self.last_setpoint = setpoint
             if goal is not None:
                 self.last_goal = goal
+        elif self.phase == "arming" and self.stream is not None and self.stream_fault is None:
+            command = AttitudeCommand(t, 0.0, 0.0, 0.0, 0.0, 0.0 if self.control_config.thrust_mode else None)
+            try:
+                self.stream.send(self._wall_stamped(self._with_yaw(command)))
+            except Exception as exc:  # noqa: BLE001
+                self.stream_fault = str(exc)
         elif self.phase == "flying" and self.stream_fault is not None and decision == "fly" \
                 and status.link_ok and not self._restarting:
             self._restarting = True
@@ -882,8 +898,9 @@ class Runtime:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicle", action="append", default=[], metavar="[NAME=]URL",
-                        help="an autopilot: tcp:HOST:PORT, udp:HOST:PORT (udpin), serial:/dev/ttyX; repeat per drone "
-                             "(in station.toml order, or NAME=URL)")
+                        help="an autopilot, as pymavlink writes it: tcp:HOST:PORT (the SITL fake, ArduPilot's "
+                             "SITL), udpin:0.0.0.0:14550 (PX4's SITL), udpout:HOST:PORT, /dev/ttyUSB0; repeat per "
+                             "drone (in station.toml order, or NAME=URL)")
     parser.add_argument("--mocap", default="natnet://127.0.0.1", help="natnet://HOST[:PORT] | zenoh | replay:FILE")
     parser.add_argument("--drone-pose", choices=("mocap", "vehicle"), default="mocap",
                         help="where each drone's own pose comes from (vehicle: LOCAL_POSITION_NED + ATTITUDE)")
