@@ -89,14 +89,14 @@ _SAFETY_KEYS = ("actor_radius", "mocap_hold_timeout", "mocap_land_timeout", "moc
 class SafetyConfig:
     """Supervisor limits: times in s, battery as a fraction [0, 1], distances in m."""
 
-    mocap_hold_timeout: float = 0.1
-    mocap_land_timeout: float = 0.5
+    mocap_hold_timeout: float = 0.15
+    mocap_land_timeout: float = 0.6
     mocap_resume: float = 0.1
     frozen_frames: int = 5
     failure_land_timeout: float = 2.0
     low_battery: float = 0.15
     battery_warning: float = 0.25
-    takeoff_mocap_max_age: float = 0.1
+    takeoff_mocap_max_age: float = 0.15
     takeoff_min_battery: float = 0.3
     geofence_tolerance: float = 0.3
 

@@ -79,7 +79,8 @@ def test_200ms_mocap_drop_holds_then_flies_on():
     actions = [a for _, a, _ in run]
     assert "land" not in actions
     t_hold = first(run, "hold")
-    assert t_hold is not None and 1.0 + CFG.mocap_hold_timeout <= t_hold <= 1.0 + CFG.mocap_hold_timeout + TICK
+    # the last frame before the drop may be one FRAME before it
+    assert t_hold is not None and 1.0 - FRAME + CFG.mocap_hold_timeout <= t_hold <= 1.0 + CFG.mocap_hold_timeout + TICK
     # flying again once the mocap has been back for mocap_resume
     resumed = next(t for t, a, _ in run if t > t_hold and a == "fly")
     assert 1.2 + CFG.mocap_resume - 1e-9 <= resumed <= 1.2 + CFG.mocap_resume + 2 * TICK
