@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import re
+import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -18,10 +22,23 @@ def test_quick_start_is_two_commands():
     commands = quick_start_commands()
     assert len(commands) == 2
     assert all("\n" not in c for c in commands)
-    assert "groundstation place" in commands[0]
+    assert "groundstation sim --scenario paper-1" in commands[0]
     assert "pytest" in commands[1]
 
 
 def test_ci_runs_the_readme_test_command():
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert quick_start_commands()[1] in ci
+
+
+def test_the_main_job_flies_the_single_actor_scenario_and_prints_its_summary(tmp_path):
+    words = shlex.split(quick_start_commands()[0].split("&&")[-1])
+    assert words[0].endswith("groundstation")
+    out = subprocess.run([sys.executable, "-m", "groundstation", *words[1:], "--log", str(tmp_path / "main.gslog")],
+                         capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    for key in ("in_frame_ratio", "framing_error_rms", "framing_error_max", "min_actor_distance_m", "left_arena",
+                "tracking_error_rms_m", "max_speed_mps", "deadline_misses", "jitter_p99_ms", "duration_s"):
+        assert key in summary, key
+    assert all(r["ok"] for r in summary["replies"]) and summary["in_frame_ratio"] > 0.9
