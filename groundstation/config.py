@@ -120,7 +120,6 @@ class FramingConfig:
     first_screen: ScreenX
     second_screen: ScreenX
     shoulder_distance: float
-    default_speed: float
 
 
 @dataclass(frozen=True)
@@ -186,7 +185,6 @@ def _framing(raw: Mapping) -> FramingConfig:
             raise ConfigError(f"{f}: screen.{key.value}: must be inside the frame (-1, 1), got {value}")
     d = _get(raw, "defaults", f)
     two = _get(raw, "two_shot", f)
-    tr = _get(raw, "transition", f)
     return FramingConfig(
         sizes=sizes,
         profiles=profiles,
@@ -200,8 +198,6 @@ def _framing(raw: Mapping) -> FramingConfig:
         second_screen=_enum_value(ScreenX, _get(d, "second_screen", f"{f}: defaults"), f"{f}: defaults.second_screen"),
         shoulder_distance=_number(_get(two, "shoulder_distance", f"{f}: two_shot"),
                                   f"{f}: two_shot.shoulder_distance", positive=True),
-        default_speed=_number(_get(tr, "default_speed", f"{f}: transition"),
-                              f"{f}: transition.default_speed", positive=True),
     )
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Collection, Mapping
 
 from groundstation.config import ArenaConfig, ConfigError, load_raw, number
+from groundstation.framing import vec
 from groundstation.safety import geofence_bounds
 from groundstation.types import CameraGoal, NavSetpoint, Vec3, WorldState
 
@@ -65,6 +66,7 @@ class NavigatorConfig:
     lookahead: float = 0.5
     goal_velocity_tau: float = 0.2
     clearance_margin: float = 0.05
+    tracking_margin: float = 0.25
     max_dt: float = 0.2
     actor_speed: float = 0.8
     obstacles: tuple[Box, ...] = ()
@@ -72,6 +74,12 @@ class NavigatorConfig:
     @property
     def brake_accel(self) -> float:
         return self.brake_fraction * self.max_accel
+
+    @property
+    def keep_out(self) -> float:
+        """What the setpoint keeps beyond an actor's radius or a box (m): the margin, and
+        the drone's tracking error about its setpoint, so the drone itself stays out."""
+        return self.clearance_margin + self.tracking_margin
 
 
 def _vec3(value, where: str) -> Vec3:
@@ -104,7 +112,7 @@ def navigator_config_from_table(table: Mapping) -> NavigatorConfig:
                 boxes.append(Box(low, high))
             kwargs[key] = tuple(boxes)
             continue
-        zero_ok = key in ("clearance_margin", "actor_speed")
+        zero_ok = key in ("clearance_margin", "tracking_margin", "actor_speed")
         kwargs[key] = number(value, f"{where}.{key}", positive=not zero_ok)
         if zero_ok and kwargs[key] < 0:
             raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
@@ -157,37 +165,17 @@ def initial_state(position: Vec3, velocity: Vec3, t: float) -> NavigatorState:
 
 
 # ---------------------------------------------------------------------------
-# Vector helpers (3-tuples, as in framing.vec, plus the few this module needs)
+# Vector helpers: groundstation.framing.vec, plus the two limits this module needs
 # ---------------------------------------------------------------------------
 
 
-def _add(a: Vec3, b: Vec3) -> Vec3:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _sub(a: Vec3, b: Vec3) -> Vec3:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _scale(a: Vec3, k: float) -> Vec3:
-    return (a[0] * k, a[1] * k, a[2] * k)
-
-
-def _dot(a: Vec3, b: Vec3) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _norm(a: Vec3) -> float:
-    return math.sqrt(_dot(a, a))
-
-
 def _truncate(a: Vec3, limit: float) -> Vec3:
-    n = _norm(a)
-    return a if n <= limit else _scale(a, limit / n)
+    n = vec.norm(a)
+    return a if n <= limit else vec.scale(a, limit / n)
 
 
 def _ball(v: Vec3, centre: Vec3, radius: float) -> Vec3:
-    return _add(centre, _truncate(_sub(v, centre), radius))
+    return vec.add(centre, _truncate(vec.sub(v, centre), radius))
 
 
 # ---------------------------------------------------------------------------
@@ -225,7 +213,7 @@ def actor_reserve(speed: float, cfg: NavigatorConfig) -> float:
 def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius: float,
              arena: ArenaConfig, cfg: NavigatorConfig, dt: float) -> list[Barrier]:
     """Every barrier near ``position``: the geofence's six walls, each actor's sphere of
-    ``radius`` + ``clearance_margin`` (moving with the actor's tracked velocity, grown by
+    ``radius`` + ``cfg.keep_out`` (moving with the actor's tracked velocity, grown by
     :func:`actor_reserve`) and the static boxes. Far ones (more than a braking distance plus a tick away) are left out."""
     brake = cfg.brake_accel
     reach = cfg.max_speed ** 2 / (2.0 * brake) + 2.0 * cfg.max_speed * dt + 0.1
@@ -239,32 +227,32 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
                 n[i] = sign
                 out.append(Barrier(tuple(n), -_approach_limit(gap, brake, dt), gap,  # type: ignore[arg-type]
                                    "the geofence"))
-    r = radius + cfg.clearance_margin
+    r = radius + cfg.keep_out
     for name in actors:
         pose = world.bodies.get(name)
         if pose is None:
             continue
-        d = _sub(position, pose.position)
-        dist = _norm(d)
+        d = vec.sub(position, pose.position)
+        dist = vec.norm(d)
         va = world.velocities.get(name, _ZERO)
-        gap = dist - r - actor_reserve(_norm(va), cfg)
-        if gap > reach + 2.0 * _norm(va) * dt + _norm(va) * cfg.max_speed / brake:
+        gap = dist - r - actor_reserve(vec.norm(va), cfg)
+        if gap > reach + 2.0 * vec.norm(va) * dt + vec.norm(va) * cfg.max_speed / brake:
             continue
-        n = _scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
-        out.append(Barrier(n, _dot(va, n) - _approach_limit(gap, brake, dt), gap, repr(name)))
+        n = vec.scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
+        out.append(Barrier(n, vec.dot(va, n) - _approach_limit(gap, brake, dt), gap, repr(name)))
     for k, box in enumerate(cfg.obstacles):
         closest = tuple(min(box.high[i], max(box.low[i], position[i])) for i in range(3))
-        d = _sub(position, closest)  # type: ignore[arg-type]
-        gap = _norm(d) - cfg.clearance_margin
+        d = vec.sub(position, closest)  # type: ignore[arg-type]
+        gap = vec.norm(d) - cfg.keep_out
         if gap < reach:
-            if _norm(d) > 1e-9:
-                n = _scale(d, 1.0 / _norm(d))
+            if vec.norm(d) > 1e-9:
+                n = vec.scale(d, 1.0 / vec.norm(d))
             else:  # inside the box: out through the nearest face
                 faces = [(position[i] - box.low[i], i, -1.0) for i in range(3)]
                 faces += [(box.high[i] - position[i], i, 1.0) for i in range(3)]
                 _, i, sign = min(faces)
                 n = tuple(sign if j == i else 0.0 for j in range(3))  # type: ignore[assignment]
-                gap = -min(faces)[0] - cfg.clearance_margin
+                gap = -min(faces)[0] - cfg.keep_out
             out.append(Barrier(n, -_approach_limit(gap, brake, dt), gap, f"obstacle {k}"))
     return out + _wedges(out, brake, dt)
 
@@ -278,16 +266,16 @@ def _wedges(found: list[Barrier], brake: float, dt: float) -> list[Barrier]:
     for i in range(len(found)):
         for j in range(i + 1, len(found)):
             a, b = found[i], found[j]
-            c = _dot(a.normal, b.normal)
+            c = vec.dot(a.normal, b.normal)
             if not -0.999999 < c < 0.0 or a.gap < 0.0 or b.gap < 0.0:
                 continue
             k1 = (-a.gap + c * b.gap) / (1.0 - c * c)
             k2 = (-b.gap + c * a.gap) / (1.0 - c * c)
-            tip = _add(_scale(a.normal, k1), _scale(b.normal, k2))  # from the drone to the tip
-            d = _norm(tip)
+            tip = vec.add(vec.scale(a.normal, k1), vec.scale(b.normal, k2))  # from the drone to the tip
+            d = vec.norm(tip)
             if d < 1e-9:
                 continue
-            n = _scale(tip, -1.0 / d)
+            n = vec.scale(tip, -1.0 / d)
             moving = max(0.0, a.bound + _approach_limit(a.gap, brake, dt),
                          b.bound + _approach_limit(b.gap, brake, dt))
             out.append(Barrier(n, moving - _approach_limit(d, brake, dt), d, f"{a.name} and {b.name}"))
@@ -295,8 +283,8 @@ def _wedges(found: list[Barrier], brake: float, dt: float) -> list[Barrier]:
 
 
 def _half_space(v: Vec3, b: Barrier) -> Vec3:
-    excess = _dot(v, b.normal) - b.bound
-    return v if excess >= 0.0 else _sub(v, _scale(b.normal, excess))
+    excess = vec.dot(v, b.normal) - b.bound
+    return v if excess >= 0.0 else vec.sub(v, vec.scale(b.normal, excess))
 
 
 def _dykstra(start: Vec3, sets, feasible, iterations: int) -> Vec3:
@@ -305,9 +293,9 @@ def _dykstra(start: Vec3, sets, feasible, iterations: int) -> Vec3:
     corrections = [_ZERO] * len(sets)
     for _ in range(iterations):
         for k, project in enumerate(sets):
-            y = _add(x, corrections[k])
+            y = vec.add(x, corrections[k])
             new = project(y)
-            corrections[k] = _sub(y, new)
+            corrections[k] = vec.sub(y, new)
             x = new
         if feasible(x):
             break
@@ -332,10 +320,10 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
     halves = [lambda v, b=b: _half_space(v, b) for b in found]
 
     def meets_barriers(v: Vec3, tol: float = 1e-12) -> bool:
-        return all(_dot(v, b.normal) >= b.bound - tol for b in found)
+        return all(vec.dot(v, b.normal) >= b.bound - tol for b in found)
 
     def meets_limits(v: Vec3, tol: float = 1e-12) -> bool:
-        return _norm(v) <= cfg.max_speed + tol and _norm(_sub(v, current)) <= dv + tol
+        return vec.norm(v) <= cfg.max_speed + tol and vec.norm(vec.sub(v, current)) <= dv + tol
 
     x = accel(speed(desired))
     if meets_barriers(x):
@@ -345,21 +333,21 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
     x = accel(speed(x))
     if meets_barriers(x):
         return x, True
-    base = _dykstra(current, [speed] + halves, lambda v: meets_barriers(v) and _norm(v) <= cfg.max_speed + 1e-12,
+    base = _dykstra(current, [speed] + halves, lambda v: meets_barriers(v) and vec.norm(v) <= cfg.max_speed + 1e-12,
                     4 * iterations)
     base = speed(base)
     if not (meets_limits(base) and meets_barriers(base)):
         return accel(speed(base)), False
     lo, hi = 0.0, 1.0
-    step = _sub(x, base)
+    step = vec.sub(x, base)
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        v = _add(base, _scale(step, mid))
+        v = vec.add(base, vec.scale(step, mid))
         if meets_barriers(v) and meets_limits(v):
             lo = mid
         else:
             hi = mid
-    return _add(base, _scale(step, lo)), True
+    return vec.add(base, vec.scale(step, lo)), True
 
 
 # ---------------------------------------------------------------------------
@@ -396,7 +384,7 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     """One tick of the navigation loop at time ``t`` (s) towards ``goal``.
 
     ``actor_radius`` (m; default ``arena.actor_radius``) is kept, plus
-    ``cfg.clearance_margin``, from every body named in ``actors`` (default: the goal's
+    ``cfg.keep_out``, from every body named in ``actors`` (default: the goal's
     subjects, ``goal.framing.subjects``; pass every actor's name). A tick at or before
     ``state.t`` returns the state's own setpoint; a gap longer than ``cfg.max_dt`` is
     integrated as ``cfg.max_dt`` (with a warning).
@@ -418,31 +406,31 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     if state.goal_position is None:
         vg = _ZERO
     else:
-        raw = _scale(_sub(g, state.goal_position), 1.0 / dt)  # type: ignore[arg-type]
+        raw = vec.scale(vec.sub(g, state.goal_position), 1.0 / dt)  # type: ignore[arg-type]
         k = min(1.0, dt / cfg.goal_velocity_tau)
-        vg = _truncate(_add(state.goal_velocity, _scale(_sub(raw, state.goal_velocity), k)), cfg.max_speed)
+        vg = _truncate(vec.add(state.goal_velocity, vec.scale(vec.sub(raw, state.goal_velocity), k)), cfg.max_speed)
 
     # 2-3. Arrive at the goal pursued ahead, the goal's velocity as feed-forward.
-    offset = _sub(g, x)  # type: ignore[arg-type]
-    ahead = min(cfg.lookahead, _norm(offset) / cfg.max_speed)
-    target = _add(g, _scale(vg, ahead))  # type: ignore[arg-type]
-    o = _sub(target, x)
-    d = _norm(o)
+    offset = vec.sub(g, x)  # type: ignore[arg-type]
+    ahead = min(cfg.lookahead, vec.norm(offset) / cfg.max_speed)
+    target = vec.add(g, vec.scale(vg, ahead))  # type: ignore[arg-type]
+    o = vec.sub(target, x)
+    d = vec.norm(o)
     speed = min(cfg.max_speed, math.sqrt(2.0 * cfg.brake_accel * d), cfg.max_speed * d / cfg.slowing_radius)
-    desired = _add(vg, _scale(o, speed / d)) if d > 1e-12 else vg
+    desired = vec.add(vg, vec.scale(o, speed / d)) if d > 1e-12 else vg
     desired = _truncate(desired, cfg.max_speed)
 
     # 3. Avoid, with priority: project onto the barriers and the limits.
     found = barriers(x, world, names, radius, arena, cfg, dt)
     v_new, met = safe_velocity(desired, v, found, cfg, dt)
     if not met:
-        tight = sorted((b for b in found if _dot(v_new, b.normal) < b.bound - 1e-6), key=lambda b: b.gap)
+        tight = sorted((b for b in found if vec.dot(v_new, b.normal) < b.bound - 1e-6), key=lambda b: b.gap)
         who = ", ".join(dict.fromkeys(b.name for b in tight)) or "the limits"
         warnings.append(f"cannot keep clear of {who} within the speed and acceleration limits")
 
     # 4. The setpoint.
-    accel = _scale(_sub(v_new, v), 1.0 / dt)
-    x_new = _add(x, _scale(v_new, dt))
+    accel = vec.scale(vec.sub(v_new, v), 1.0 / dt)
+    x_new = vec.add(x, vec.scale(v_new, dt))
     new_state = NavigatorState(t, x_new, v_new, g, vg)  # type: ignore[arg-type]
     sp = NavSetpoint(t, x_new, v_new, _course(goal, x_new, world))
     return NavOutput(sp, accel, new_state, tuple(warnings))

@@ -71,9 +71,9 @@ class PlannerConfig:
 
     default_speed: float = 0.5
     min_duration: float = 1.0
-    max_average_speed: float = 0.8
+    max_goal_speed: float = 0.8
     ease: str = "sine"
-    clearance_margin: float = 0.3
+    clearance_margin: float = 0.55
     frame_margin: float = 0.05
     path_samples: int = 16
 
@@ -104,7 +104,7 @@ def planner_config_from_table(table: Mapping) -> PlannerConfig:
             kwargs[key] = value
         else:
             kwargs[key] = number(value, f"{where}.{key}",
-                                 positive=key in ("default_speed", "max_average_speed"))
+                                 positive=key in ("default_speed", "max_goal_speed"))
             if kwargs[key] < 0:
                 raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
     cfg = PlannerConfig(**kwargs)
@@ -144,8 +144,12 @@ class FramingPoint:
     subject relative to its heading, ``vertical`` (rad) the elevation seen from the
     subject, ``framed_height`` (m) the size. Torus (``pair`` = (screen-left,
     screen-right)): ``profile`` is theta (rad), ``vertical`` is phi (rad);
-    ``framed_height`` is what theta gives (not blended). ``weight`` is the blend weight
-    that made it (1 = the shot itself).
+    ``framed_height`` is what theta gives (not blended). Orbit (``pair`` and
+    ``distance`` set: a start that sees the pair in the other left/right order):
+    ``profile`` (rad) the camera's bearing round the main subject from the direction to
+    the other one, ``vertical`` (rad) its elevation from the main subject, ``distance``
+    (m) how far from it (blended in log). ``weight`` is the blend weight that made it
+    (1 = the shot itself).
     """
 
     subjects: tuple[str, ...]
@@ -155,10 +159,13 @@ class FramingPoint:
     framed_height: float
     pair: tuple[str, str] | None = None
     weight: float = 1.0
+    distance: float | None = None
 
     @property
     def manifold(self) -> str:
-        return "sphere" if self.pair is None else "torus"
+        if self.pair is None:
+            return "sphere"
+        return "torus" if self.distance is None else "orbit"
 
     def screen_of(self, name: str) -> tuple[float, float]:
         return self.screen[self.subjects.index(name)]
@@ -185,6 +192,11 @@ def blend(p0: FramingPoint, pf: FramingPoint, w: float, turn: int = 0) -> Framin
         profile = (1.0 - w) * p0.profile + w * pf.profile
         vertical = p0.vertical + w * _turned(p0.vertical, pf.vertical, 0)
     height = math.exp((1.0 - w) * math.log(p0.framed_height) + w * math.log(pf.framed_height))
+    if p0.distance is not None and pf.distance is not None:  # orbit: every coordinate an angle
+        profile = p0.profile + w * _turned(p0.profile, pf.profile, turn)
+        vertical = (1.0 - w) * p0.vertical + w * pf.vertical
+        distance = math.exp((1.0 - w) * math.log(p0.distance) + w * math.log(pf.distance))
+        return FramingPoint(pf.subjects, screen, vec.wrap(profile), vertical, height, pf.pair, w, distance)
     return FramingPoint(pf.subjects, screen, vec.wrap(profile) if pf.pair is None else profile,
                         vec.wrap(vertical), height, pf.pair, w)
 
@@ -296,14 +308,96 @@ def recover(spec: ShotSpec, poses: Mapping[str, Pose], position: Vec, orientatio
     by_name = dict(zip(names, screens))
     if not by_name[left][0] < by_name[right][0]:
         warnings.append(f"{left!r} and {right!r} are seen in the other left/right order at the start: "
-                        "the transition starts from the shot's screen positions")
-        by_name = {s.name: s.screen for s in spec.subjects}
+                        f"the camera orbits {names[0]!r} round the end of the pair to the shot's side")
+        return orbit_point(names, tuple(screens), (left, right), position, poses,
+                           camera.framed_height(max(1e-3, views[0][2]))), warnings
     coords = toric_coords(poses[left].position, poses[right].position, position)
     alpha = screen_alpha(camera.ray(by_name[left]), camera.ray(by_name[right]))
     theta = _clamp_theta(coords.theta, alpha)
     depth = max(1e-3, views[0][2])
     return FramingPoint(names, tuple(by_name[n] for n in names), theta, coords.phi,
                         camera.framed_height(depth), (left, right)), warnings
+
+
+# ---------------------------------------------------------------------------
+# Orbit: from the other side of the pair
+# ---------------------------------------------------------------------------
+#
+# A camera that sees the pair in the other left/right order is on the other side of the
+# line between them: every point of the shot's torus is on this side. Blending theta and
+# phi from there goes over the top of the pair (a fixed mount cannot look down at them)
+# and the start is not where the drone is. Instead the camera orbits the main subject:
+# its bearing from the direction to the other subject, elevation and distance blend from
+# where the drone is (exact) to the shot's allowed placement, round the main subject's
+# end of the pair (the bearing passes pi: away from the other subject, never between
+# them), where both stay in view, one behind the other as the screen positions cross. A
+# wall in the way moves the camera in, or up where that would come too near.
+
+
+def _orbit_frame(main: Vec, other: Vec) -> float:
+    """The bearing (rad) of the pair's axis, from the main subject to the other."""
+    return math.atan2(other[1] - main[1], other[0] - main[0])
+
+
+def orbit_point(names: tuple[str, ...], screens: tuple[tuple[float, float], ...], pair: tuple[str, str],
+                position: Vec, poses: Mapping[str, Pose], framed_height: float, weight: float = 1.0) -> FramingPoint:
+    """The orbit coordinates of a camera at ``position`` round ``names[0]`` (module notes)."""
+    m, o = poses[names[0]].position, poses[names[1]].position
+    d = vec.sub(position, m)
+    horizontal = math.hypot(d[0], d[1])
+    bearing = math.atan2(d[1], d[0]) if horizontal > 1e-9 else _orbit_frame(m, o) + math.pi
+    return FramingPoint(names, screens, vec.wrap(bearing - _orbit_frame(m, o)), math.atan2(d[2], horizontal),
+                        framed_height, pair, weight, max(vec.norm(d), 1e-3))
+
+
+def _horizontal_reach(centre: Vec, bearing: float, lo: Vec, hi: Vec) -> float:
+    """How far (m) from ``centre`` the geofence reaches along a horizontal ``bearing``."""
+    u = (math.cos(bearing), math.sin(bearing))
+    reach = math.inf
+    for i in range(2):
+        if u[i] > 1e-12:
+            reach = min(reach, (hi[i] - centre[i]) / u[i])
+        elif u[i] < -1e-12:
+            reach = min(reach, (lo[i] - centre[i]) / u[i])
+    return max(0.0, reach)
+
+
+def orbit_position(point: FramingPoint, poses: Mapping[str, Pose], arena: ArenaConfig, keep: float) -> Vec:
+    """Where an orbit point puts the camera. A wall in the way moves it in, horizontally;
+    where that would come nearer the main subject than ``keep`` (m, the safety radius
+    the goals keep) it climbs instead (a camera looks down more easily), at most to the
+    ceiling: what is left the safety rules push out."""
+    assert point.distance is not None
+    m, o = poses[point.subjects[0]].position, poses[point.subjects[1]].position
+    bearing = _orbit_frame(m, o) + point.profile
+    lo, hi = geofence_bounds(arena)
+    d, e = point.distance, point.vertical
+    horizontal, up = d * math.cos(e), d * math.sin(e)
+    reach = _horizontal_reach(m, bearing, lo, hi)
+    if horizontal > reach:
+        need = math.sqrt(max(0.0, min(d, keep) ** 2 - reach * reach))
+        horizontal, up = reach, max(up, min(need, hi[2] - m[2]))
+    p = (m[0] + horizontal * math.cos(bearing), m[1] + horizontal * math.sin(bearing), m[2] + up)
+    return tuple(min(hi[i], max(lo[i], p[i])) for i in range(3))  # type: ignore[return-value]  # rounding
+
+
+def _orbit_tick(start: FramingPoint, final: Placement, pf: FramingPoint, w: float, turn: int,
+                poses: Mapping[str, Pose], camera: Camera, arena: ArenaConfig,
+                keep: float) -> tuple[Placement, FramingPoint]:
+    """The orbit's placement at blend weight ``w``: aimed at the blended screen positions,
+    turned by ``w`` of the way to the shot's exact orientation, so it ends on ``final``."""
+    assert pf.pair is not None
+    end = orbit_point(pf.subjects, pf.screen, pf.pair, final.position, poses, pf.framed_height)
+    # Round the main subject's end (through a profile of pi), never through the pair.
+    point = blend(start, end, w, turn or (1 if start.profile > 0.0 else -1))
+    position = orbit_position(point, poses, arena, keep)
+    aim = _aim(camera, position, point.subjects, point.screen, poses)
+    at_end = _aim(camera, final.position, point.subjects, pf.screen, poses)
+    o = final.orientation
+    yaw = vec.wrap(aim.yaw + w * vec.wrap(o.yaw - at_end.yaw))
+    pitch = camera.mount.clamp_pitch(aim.pitch + w * (o.pitch - at_end.pitch))
+    orientation = Orientation(yaw, pitch, 0.0)
+    return placement_at(position, orientation, point, poses, camera), point
 
 
 # ---------------------------------------------------------------------------
@@ -399,7 +493,32 @@ def clear_position(position: Vec, poses: Mapping[str, Pose], actors: Collection[
                         dd[i] *= math.sqrt(left) / norm_free
                 pushed = clamp(vec.add(c, tuple(dd)))  # type: ignore[arg-type]
             p = pushed
+    if _too_close(p, poses, actors, radius):
+        # Jammed in a corner (three walls fix every coordinate): the nearest allowed point
+        # of a few hundred on the spheres of the actors in the way.
+        r = radius + 1e-6
+        best = None
+        for name in _too_close(p, poses, actors, radius):
+            c = poses[name].position
+            for q in (vec.add(c, vec.scale(u, r)) for u in _SPHERE):
+                if _inside(lo, hi, q, 0.0) and not _too_close(q, poses, actors, radius):
+                    if best is None or math.dist(q, position) < math.dist(best, position):
+                        best = q
+        p = best if best is not None else p
     return p
+
+
+def _fibonacci_sphere(n: int) -> tuple[Vec, ...]:
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    out = []
+    for i in range(n):
+        z = 1.0 - 2.0 * (i + 0.5) / n
+        r = math.sqrt(1.0 - z * z)
+        out.append((r * math.cos(golden * i), r * math.sin(golden * i), z))
+    return tuple(out)
+
+
+_SPHERE = _fibonacci_sphere(400)
 
 
 def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: Mapping[str, Pose],
@@ -447,7 +566,7 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
                                     f"{math.dist(candidate.position, target):.2f} m from {name!r} "
                                     f"(framed {shrunk.framed_height:.2f} m high)")
                     current = candidate
-    else:
+    elif point.distance is None:
         toric = current.toric
         assert toric is not None
         left, right = point.pair
@@ -561,6 +680,8 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
 
 def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
           arena: ArenaConfig, hint: Placement | None) -> tuple[Placement, FramingPoint, float, list[str]]:
+    if tr.start.manifold == "orbit":
+        hint = None  # an orbit's placements are on the other side of the pair: no hint for its torus
     final = place(tr.spec, poses, camera, hint)
     pf = end_point(tr.spec, final)
     s = tr.progress(t)
@@ -570,6 +691,10 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
     elif tr.mode == "linear":
         point = replace(pf, weight=w)
         placement, warnings = _linear_goal(tr, w, point, poses, camera, arena, cfg)
+    elif tr.start.manifold == "orbit":
+        end, warnings = _allowed(final, pf, tr.spec, poses, camera, arena, cfg, tr.actors, hint)
+        keep = arena.actor_radius + cfg.clearance_margin + 0.05
+        placement, point = _orbit_tick(tr.start, end, pf, w, tr.turn, poses, camera, arena, keep)
     else:
         point = blend(tr.start, pf, w, tr.turn)
         placement = realize(point, tr.spec, poses, camera, hint)
@@ -589,10 +714,10 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
     goals must keep clear of (default: the shot's subjects). ``turn``: 0 blends angles the
     short way round, +1 / -1 counter-clockwise / clockwise round the subject.
 
-    tf = t0 + the sentence's duration; else the path length in framing space (sampled
-    against the poses at t0, including the step from the drone to the start) over the
-    sentence's speed or ``cfg.default_speed``; at least ``cfg.min_duration``, and long
-    enough that the average speed stays under ``cfg.max_average_speed`` (warned). A cut
+    tf = t0 + the sentence's duration; else the length of the realized world path (the
+    goals, sampled against the poses at t0) over the sentence's speed or
+    ``cfg.default_speed``; at least ``cfg.min_duration``, and long enough that the goal,
+    eased, never moves faster than ``cfg.max_goal_speed`` along it (warned). A cut
     (``spec.transition`` = cut) has tf = t0: the goal is the shot at once.
     """
     if mode not in MODES:
@@ -611,13 +736,17 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
         draft = replace(draft, end_position=allowed.position, end_orientation=allowed.orientation)
     if spec.transition is Cut.CUT:
         return replace(draft, tf=t0, warnings=tuple(warnings))
-    # Path length: sample the move (the ease does not change the path, only its timing).
+    # The realized world path, sampled at even steps of time through the ease: its length
+    # sets tf from the asked speed; its fastest step, that the goal never outruns
+    # cfg.max_goal_speed (the navigator, up to its own max_speed, follows it).
     n = cfg.path_samples
-    length, last, hint = 0.0, drone.position, None
+    length, fastest, last, hint = 0.0, 0.0, drone.position, None
     for i in range(n + 1):
-        tick = t0 + (i / n)
-        p, _, _, _ = _tick(replace(draft, ease="linear"), poses, tick, camera, cfg, arena, hint)
-        length += math.dist(last, p.position)
+        p, _, _, _ = _tick(draft, poses, t0 + i / n, camera, cfg, arena, hint)
+        step = math.dist(last, p.position)
+        length += step
+        if i > 0:
+            fastest = max(fastest, step * n)  # m per unit of progress
         last, hint = p.position, p
     if spec.duration_s is not None:
         duration = spec.duration_s
@@ -625,12 +754,12 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
         duration = length / (spec.speed_mps or cfg.default_speed)
     if duration < cfg.min_duration:
         duration = cfg.min_duration
-    if length / duration > cfg.max_average_speed:
-        slow = length / cfg.max_average_speed
+    if fastest / duration > cfg.max_goal_speed:
+        slow = fastest / cfg.max_goal_speed
         asked = (f"{spec.duration_s:g} s" if spec.duration_s is not None else
                  f"{spec.speed_mps or cfg.default_speed:g} m/s")
-        warnings.append(f"the move is {length:.2f} m long: {asked} would average "
-                        f"{length / duration:.2f} m/s, above the {cfg.max_average_speed:.2f} m/s allowed; "
+        warnings.append(f"the move is {length:.2f} m long: {asked} would move the camera at up to "
+                        f"{fastest / duration:.2f} m/s, above the {cfg.max_goal_speed:.2f} m/s allowed; "
                         f"it takes {slow:.1f} s instead")
         duration = slow
     return replace(draft, tf=t0 + duration, length=length, warnings=tuple(warnings))

@@ -81,7 +81,7 @@ def test_a_goal_inside_an_actor_is_approached_to_the_barrier_only():
     state = initial_state((-3.0, 0.0, 1.6), (0.0, 0.0, 0.0), 0.0)
     outs = [o for _, o in fly(state, lambda t: goal, lambda t: world, 10.0, 0.05, actors=("A",))]
     clearance = [math.dist(o.setpoint.position, (0, 0, 1.6)) for o in outs]
-    keep = ARENA.actor_radius + NC.clearance_margin
+    keep = ARENA.actor_radius + NC.keep_out
     assert min(clearance) >= keep - 1e-9
     assert clearance[-1] == pytest.approx(keep + actor_reserve(0.0, NC), abs=0.02)
 
@@ -92,8 +92,8 @@ def test_goal_behind_a_box_never_enters_it():
     state = initial_state((-2.0, 0.0, 1.5), (0.0, 0.0, 0.0), 0.0)
     for _, o in fly(state, lambda t: goal, lambda t: EMPTY, 8.0, 0.05, cfg=cfg):
         x, y, _ = o.setpoint.position
-        assert not (-0.5 - cfg.clearance_margin + 1e-9 < x < 0.5 + cfg.clearance_margin - 1e-9
-                    and -0.5 - cfg.clearance_margin + 1e-9 < y < 0.5 + cfg.clearance_margin - 1e-9)
+        assert not (-0.5 - cfg.keep_out + 1e-9 < x < 0.5 + cfg.keep_out - 1e-9
+                    and -0.5 - cfg.keep_out + 1e-9 < y < 0.5 + cfg.keep_out - 1e-9)
 
 
 def test_course_turns_with_the_lag_and_a_stale_tick_is_a_no_op():
@@ -129,7 +129,7 @@ def test_never_inside_a_radius_outside_the_arena_or_over_the_limits(actors, star
     tick anywhere from 20 to 120 ms. (Walking actors: the paper-2 and paper-4 rehearsals
     in test_transitions.py; a walker can corner a drone against a wall.)"""
     bodies = {f"P{i}": Pose.from_heading(0.0, p, 0.0) for i, p in enumerate(actors)}
-    keep = ARENA.actor_radius + NC.clearance_margin
+    keep = ARENA.actor_radius + NC.keep_out
     for p in bodies.values():
         if math.dist(start, p.position) < keep + actor_reserve(0.0, NC) + 0.01:
             return  # the drone starts clear of everyone (an assume that rejects too often)
@@ -164,7 +164,7 @@ def test_never_inside_a_radius_outside_the_arena_or_over_the_limits(actors, star
         assert all(LO[i] - 1e-6 <= sp.position[i] <= HI[i] + 1e-6 for i in range(3)), sp.position
         world = world_at(sp.t)
         for name, p in world.bodies.items():
-            assert math.dist(sp.position, p.position) >= ARENA.actor_radius + NC.clearance_margin - 1e-6, \
+            assert math.dist(sp.position, p.position) >= ARENA.actor_radius + NC.keep_out - 1e-6, \
                 (name, sp.position)
         assert math.hypot(*sp.velocity) <= NC.max_speed + 1e-9
         assert math.hypot(*out.accel) <= NC.max_accel + 1e-6

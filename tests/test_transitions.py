@@ -16,8 +16,9 @@ CFG = load_config()
 LO, HI = geofence_bounds(CFG.arena)
 #: Largest composition error (screen distance, normalized units) allowed per scenario.
 #: paper-4's pair walks through each other's line, so "A left of B" needs the camera on
-#: the other side of the pair within seconds: the drone's 1 m/s lags, both stay in frame.
-BOUND = {"paper-1": 0.05, "paper-2": 0.25, "paper-3": 0.2, "paper-4": 1.0}
+#: the other side of the pair within seconds: the drone's 1 m/s lags (further out since
+#: the keep-out covers the tracking error: 1.02 at worst), both stay in frame.
+BOUND = {"paper-1": 0.05, "paper-2": 0.25, "paper-3": 0.2, "paper-4": 1.1}
 RUNS: dict = {}
 
 
@@ -54,6 +55,9 @@ def test_the_linear_baseline_loses_an_actor():
     assert lost["paper-3"] < 1.0  # the paper's figure: the straight line loses the pair
     assert min(lost.values()) < 0.9
     # The same moves in framing space kept them (test above): the difference is the method.
-    ticks = run("paper-3", "linear")
-    second = [k for k in ticks if k.shot == 1 and k.progress < 1.0]
-    assert any(not k.in_frame for k in second)
+    # The over-the-shoulder reverse: pushed out of the (tracking-safe) radius, the straight
+    # line keeps the pair in frame there, but its composition is off by 0.52 at worst,
+    # framing space by 0.14.
+    second = {mode: max(k.error for k in run("paper-3", mode) if k.shot == 1 and k.progress < 1.0)
+              for mode in ("linear", "framing")}
+    assert second["linear"] > 3.0 * second["framing"], second
