@@ -26,6 +26,7 @@ the present controller, the pose from the vehicle's own LOCAL_POSITION_NED/ATTIT
 from __future__ import annotations
 
 import argparse
+import asyncio
 import math
 import re
 import sys
@@ -173,10 +174,11 @@ class Fit:
     def describe(self) -> str:
         unit = "rad" if self.model == "course" else "m"
         tau_key, k_key = KEYS[self.model]
-        tau = f"{self.tau:.4g} s" if self.tau < TAU_MAX else f"{TAU_MAX:g} s (no drag measurable)"
+        tau = (f"{self.tau:.4g} s (+-{self.tau_sigma:.2g})" if self.tau < TAU_MAX
+               else f"{TAU_MAX:g} s (no drag measurable)")
         scale = 1e3 if unit == "m" else math.degrees(1.0)
         runit = "mm" if unit == "m" else "deg"
-        return (f"{self.model}: {tau_key} = {tau} (+-{self.tau_sigma:.2g}), {k_key} = {self.k:.4g} "
+        return (f"{self.model}: {tau_key} = {tau}, {k_key} = {self.k:.4g} "
                 f"(+-{self.k_sigma:.2g}); residual RMS {self.rms * scale:.2f} {runit} over {self.samples} "
                 f"samples in {self.steps} steps")
 
@@ -388,8 +390,6 @@ async def fly_step_tests(url: str, log_path: str | Path, *, config_dir: str | Pa
             print(f"took off to {altitude:g} m; flying {len(plan)} step tests", file=out, flush=True)
             loop = ControlLoop(cfg, poses, clock, log=log, drone=drone)
             async with vehicle.attitude_stream(slack=slack) as stream:
-                import asyncio
-
                 runner = asyncio.ensure_future(loop.run(stream))
                 try:
                     await asyncio.sleep(0.1)  # the first ticks hold where the drone is
@@ -436,8 +436,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """0 when fitted (and written with --config), 2 on bad input, 1 when the flight failed."""
-    import asyncio
-
     from groundstation.config import ConfigError
     from groundstation.flightlog import FlightLogError, read_log
 
