@@ -20,7 +20,11 @@ from groundstation.flightlog import read_log
 from groundstation.sim import Simulation, run_simulation
 
 SPEED = 2.0
-SCENARIOS = ["paper-1", "paper-2", "paper-3"]  # paper-4: see tests/test_closed_loop_paper.py
+SCENARIOS = ["paper-1", "paper-2", "paper-3", "paper-4"]
+# RMS framing error bound (screen units): paper-4's actors walk through each other's line,
+# so "A left of B" needs the camera on the far side within seconds (physical lag; the
+# kinematic rehearsal with a perfect drone has 0.37 RMS there).
+FRAMING_RMS = {"paper-1": 0.2, "paper-2": 0.2, "paper-3": 0.2, "paper-4": 0.3}
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -30,7 +34,7 @@ def test_the_papers_experiments_keep_the_actors_framed_and_safe(scenario, tmp_pa
     print(json.dumps({k: v for k, v in s.items() if k not in ("replies", "events")}))
     assert all(r["ok"] for r in s["replies"]), s["replies"]
     assert s["in_frame_ratio"] >= 0.97, s
-    assert s["framing_error_rms"] < 0.2, s
+    assert s["framing_error_rms"] < FRAMING_RMS[scenario], s
     assert s["min_actor_distance_m"] >= 1.0 - 0.05, s  # the safety radius, with the tracking error
     assert not s["left_arena"], s
     assert s["tracking_error_rms_m"] < 0.3, s
@@ -156,7 +160,7 @@ def test_a_bad_line_is_refused_and_the_shot_keeps_flying(tmp_path):
 def test_sim_list_and_json_from_the_command_line():
     out = subprocess.run([sys.executable, "-m", "groundstation", "sim", "--list"], capture_output=True, text=True,
                          timeout=60)
-    assert out.returncode == 0 and all(s in out.stdout for s in SCENARIOS + ["paper-4"])
+    assert out.returncode == 0 and all(s in out.stdout for s in SCENARIOS)
     out = subprocess.run([sys.executable, "-m", "groundstation", "sim", "--scenario", "nope", "--json"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "nope" in out.stderr and "paper-1" in out.stderr
