@@ -68,7 +68,7 @@ def test_torus_placement_frames_the_spec(camera, pair, screens, height, main_is_
         x, y, _ = project(camera, p.position, p.orientation, poses[name].position)
         assert (x, y) == p.screen[name]
         worst = max(worst, math.hypot(x - want[0], y - want[1]))
-    assert abs(worst - p.residual) <= 1e-12
+    assert worst == p.residual or abs(worst - p.residual) <= 1e-12  # inf: a subject behind the camera
     assert (p.residual > RESIDUAL_WARNING) == any("no roll-free camera" in w for w in p.warnings)
     # Inverse: the camera pose gives back the same toric coordinates and screen positions.
     f = recover_framing(p.position, p.orientation, [s.name for s in spec.subjects], poses, camera)
