@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import math
 import sys
@@ -186,6 +187,11 @@ class World:
 async def serve(world: World) -> None:
     """Start, print the ports, answer stdin lines until EOF, stop."""
     await world.start()
+    # Everything loaded so far (pymavlink's dialect alone is tens of thousands of objects) is
+    # permanent: keep it out of the collector, whose full passes otherwise stall the scene
+    # clock for 50-100 ms (frames and physics late, the station sees a lost drone).
+    gc.collect()
+    gc.freeze()
     print(json.dumps(world.ports()), flush=True)
     loop = asyncio.get_running_loop()
     reader = asyncio.StreamReader()

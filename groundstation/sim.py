@@ -198,17 +198,23 @@ class Simulation:
         await rt.start()
         await self.wait_for_mocap()
 
-    async def wait_for_mocap(self, timeout: float = 10.0) -> None:
+    async def wait_for_mocap(self, timeout: float = 10.0, steady: float = 1.0) -> None:
+        """Until every body has been tracked without a gap for ``steady`` station seconds
+        (the world's first second, while its processes warm up, is not a take)."""
         rt = self.runtime
         bodies = {d.cfg.body for d in rt.drone_loops.values()} | set(self.scenario.actors)
         loop = asyncio.get_running_loop()
         end = loop.time() + timeout
+        since = None
         while loop.time() < end:
-            world = rt.world(self.clock.now())
-            if bodies <= set(world.bodies) and not (bodies & world.stale):
+            t = self.clock.now()
+            world = rt.world(t)
+            fresh = bodies <= set(world.bodies) and all(t - world.bodies[b].t < 0.1 for b in bodies)
+            since = (since if since is not None else t) if fresh else None
+            if since is not None and t - since >= steady:
                 return
-            await asyncio.sleep(0.02)
-        raise RuntimeError(f"no mocap of {', '.join(sorted(bodies))} within {timeout:g} s")
+            await asyncio.sleep(0.01)
+        raise RuntimeError(f"no steady mocap of {', '.join(sorted(bodies))} within {timeout:g} s")
 
     async def world_control(self, line: str) -> str:
         """One fault-injection line to the world process (fakes/world.py); its answer."""
