@@ -803,16 +803,20 @@ class Runtime:
         return bridge
 
     async def run_vehicle_poses(self, d: DroneLoop) -> None:
-        """``--drone-pose vehicle``: the drone's pose from its autopilot's own estimate."""
-        period = 1.0 / self.cfg.rate_hz
-        last = None
-        while not self._stopping:
-            tel = d.vehicle.tel
-            if tel.position_ned is not None and tel.attitude_t is not None and tel.attitude_t != last:
-                last = tel.attitude_t
-                t = self.clock.from_monotonic(tel.attitude_t)
-                self.tracker.add(d.cfg.body, Pose(t, frames.ned_to_enu(tel.position_ned), tel.attitude))
-            await self.clock.sleep(period / 2)
+        """``--drone-pose vehicle``: the drone's pose from its autopilot's own estimate
+        (groundstation/control/flight.py VehiclePoses: LOCAL_POSITION_NED + ATTITUDE)."""
+        from groundstation.control.flight import VehiclePoses
+        poses = VehiclePoses(d.vehicle)
+        seen = 0
+        try:
+            while not self._stopping:
+                if poses.count != seen and poses.pose is not None:
+                    seen = poses.count
+                    p = poses.pose
+                    self.tracker.add(d.cfg.body, replace(p, t=self.clock.from_monotonic(p.t)))
+                await self.clock.sleep(0.25 / self.cfg.rate_hz)
+        finally:
+            poses.close()
 
     # -- the loop -----------------------------------------------------------------
 
