@@ -29,6 +29,7 @@ import asyncio
 import gc
 import json
 import math
+import random
 import sys
 from dataclasses import replace
 from typing import Callable
@@ -45,6 +46,18 @@ NATNET_RATE_HZ = 100.0  # scene frames per scene second
 #: SITL needs ~40 s (GPS lock, EKF) and PX4 SIH ~10 s (sitl.toml ready_delay_s); a take
 #: starts with the drones already powered up, so the world skips most of that boot.
 BOOT_S = 2.0
+
+
+MOCAP_NOISE_M = 0.0002  # m, 1 sigma per axis: Motive's jitter on a still rigid body
+
+
+def _jitter(pose: Pose, rng: random.Random) -> Pose:
+    """A pose as a camera system measures it: never twice the same bytes (a real stream
+    that repeats itself exactly is frozen, and the station treats it so)."""
+    x, y, z = pose.position
+    g = rng.gauss
+    return Pose(pose.t, (x + g(0.0, MOCAP_NOISE_M), y + g(0.0, MOCAP_NOISE_M), z + g(0.0, MOCAP_NOISE_M)),
+                pose.orientation)
 
 
 def take_sources(frames: list[PoseFrame], skip: set[str]) -> dict[str, Callable[[float], Pose]]:
@@ -102,9 +115,10 @@ class World:
                   else scenario.sources())
         for name, fn in actors.items():
             sources[name] = self._faulty(name, fn)
+        rng = random.Random(seed * 104729 + 7)
         for name, d in scenario.drones.items():
             sitl = self.sitls[name]
-            sources[d.body] = self._faulty(d.body, lambda t, s=sitl: s.truth())
+            sources[d.body] = self._faulty(d.body, lambda t, s=sitl: _jitter(s.truth(), rng))
         # Wall rate: scene rate x speed, at most 400 frames per wall second.
         self.natnet = NatNetServer(sources, rate_hz=min(natnet_rate_hz * self.speed, 400.0),
                                    time_scale=self.speed, seed=seed)

@@ -48,7 +48,8 @@ def test_fly_a_px4_sitl_with_actors_from_natnet_and_the_autopilots_own_pose(tmp_
     assert ops["takeoff 1.5"]["ok"] and ops["MS on A front"]["ok"] and ops["land"]["ok"], ops
     assert not ops["MS on Q"]["ok"] and "Q" in ops["MS on Q"]["reply"]
     ticks = [r for r in records if r["kind"] == "tick" and r["pose"]]
-    assert max(r["pose"]["p"][2] for r in ticks) > 1.3  # it flew
+    events = [(round(r["t"], 2), r["message"]) for r in records if r["kind"] == "event"]
+    assert max(r["pose"]["p"][2] for r in ticks) > 1.3, events  # it flew
     assert any(r["mode"] == "OFFBOARD" and r["armed"] for r in ticks)
     framed = [r["framing_error"] for r in ticks if r["framing_error"] is not None]
     assert framed and max(framed) < 0.3
