@@ -393,6 +393,9 @@ class DroneLoop:
             await self.stream.__aenter__()
             self.stream_fault = None
             self.last_command = None
+            if self.vehicle.dialect.name == "px4":
+                # PX4's hold was AUTO.LOITER: back to OFFBOARD once setpoints flow again
+                await self.vehicle.set_mode("OFFBOARD")
             st.event(self.name, "warning", f"setpoint stream resumed after: {fault}")
         except Exception as exc:  # noqa: BLE001
             st.event(self.name, "error", f"could not resume the setpoint stream: {exc}: landing")

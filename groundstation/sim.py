@@ -36,10 +36,13 @@ READY_TIMEOUT_S = 20.0
 
 
 def stream_slack(rate_hz: float, speed: float) -> float:
-    """The driver's stream watchdog in periods: 4 (100 ms at 50 Hz) as in flight, but never
-    under 80 wall ms, so that at --speed N a scheduling hiccup of this process is not
-    mistaken for a dead producer (the watchdog then allows 80 x N scene ms)."""
-    return max(4.0, 0.08 * rate_hz * speed - 1.0)
+    """The driver's stream watchdog in periods: 4 (100 ms at 50 Hz), as in flight, at real
+    time; faster than real time the periods shrink in wall time but this process's
+    scheduling hiccups do not, so the watchdog never allows under 150 wall ms there (at
+    --speed N that is 150 x N scene ms)."""
+    if speed <= 1.0:
+        return 4.0
+    return max(4.0, 0.15 * rate_hz * speed - 1.0)
 
 
 # --------------------------------------------------------------------------- summary

@@ -58,12 +58,13 @@ def _events(sim: Simulation) -> list[str]:
     return [f"{lvl}: {msg}" for _, _, lvl, msg in sim.runtime.events]
 
 
-def _fly_fault(tmp_path, inject, seconds: float = 3.0):
+def _fly_fault(tmp_path, inject, seconds: float = 3.0, config=None, speed: float = SPEED):
     """Take off, hover, run ``inject(sim)``, fly ``seconds`` more; events, phase, log records."""
     log = tmp_path / "fault.gslog"
 
     async def body():
-        async with Simulation("paper-1", speed=SPEED, log_path=log) as sim:
+        async with Simulation("paper-1", speed=speed, log_path=log,
+                              config_dir=str(config) if config else None) as sim:
             await _airborne(sim)
             await sim.clock.sleep(1.0)
             await inject(sim)
@@ -121,13 +122,24 @@ def test_autopilot_link_loss_stops_streaming_and_says_what_the_autopilot_does(tm
     assert any("link lost" in m for m in logged)
 
 
-def test_an_event_loop_stall_of_100_ms_holds_then_resumes(tmp_path):
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_an_event_loop_stall_of_100_ms_holds_then_resumes(tmp_path, autopilot):
+    config = None
+    if autopilot == "px4":  # the same scene with a PX4 drone: its hold is AUTO.LOITER, then OFFBOARD again
+        config = tmp_path / "config"
+        config.mkdir()
+        (config / "scenarios.toml").write_text('[paper-1.drones.D1]\nbody = "drone1"\nautopilot = "px4"\n')
+
     async def inject(sim):
-        time.sleep(0.1)  # the whole ground station stops for 100 ms (wall)
-    events, phase, tel, logged = _fly_fault(tmp_path, inject, 2.0)
+        time.sleep(0.1)  # the whole ground station stops for 100 ms
+    # In real time, where the watchdog is flight's own (100 ms at 50 Hz); PX4 needs its
+    # OFFBOARD warm-up (1.2 s) again before the mode comes back.
+    events, phase, tel, logged = _fly_fault(tmp_path, inject, 2.0 if autopilot == "ardupilot" else 4.0,
+                                            config=config, speed=1.0)
     assert any("stream stopped" in e for e in events), events
     assert any("resumed" in e for e in events), events
-    assert phase == "flying"
+    assert phase == "flying" and tel.position[2] > 1.2
+    assert tel.mode == ("OFFBOARD" if autopilot == "px4" else "GUIDED_NOGPS")
     assert any("stream stopped" in m for m in logged)
 
 
