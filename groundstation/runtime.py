@@ -771,12 +771,14 @@ class Runtime:
                     stamp = timing.timestamp if timing is not None and timing.timestamp else None
                     t = offset.local(stamp, received) if stamp is not None else received
                     self.feed(PoseFrame(t, {n: replace(p, t=t) for n, p in frame.bodies.items()}))
+                    await asyncio.sleep(0)  # a backlog of frames must not starve the ticks
         elif url == "zenoh":
             from mocap.zenoh import PoseSubscriber, load_zenoh_config
             cfg = load_zenoh_config(self.config_dir)
             async with PoseSubscriber(self.zenoh_session(), prefix=cfg.key_prefix, clock=monotonic) as sub:
                 async for frame in sub.frames():
                     self.feed(self.station_frame(frame))
+                    await asyncio.sleep(0)
         elif url.startswith("replay:"):
             from mocap.recording import open_frames
             frames_ = open_frames(url[len("replay:"):])

@@ -51,7 +51,7 @@ async def _airborne(sim: Simulation, height: float = 1.5) -> None:
         if tel is not None and tel.position is not None and tel.position[2] > height - 0.1:
             return
         await sim.clock.sleep(0.05)
-    raise AssertionError(f"never reached {height} m: {rt.telemetry('D1')}")
+    raise AssertionError(f"never reached {height} m: {rt.telemetry('D1')}; events {_events(sim)}")
 
 
 def _events(sim: Simulation) -> list[str]:
