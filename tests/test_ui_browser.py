@@ -105,6 +105,9 @@ def say(page, line: str) -> dict:
     """Type a line into the interpreter, press Enter, return the reply the page shows."""
     n = page.evaluate("gs.state.lastReply ? gs.state.lastReply.line + '#' + performance.now() : ''")
     page.fill("#gs-line", line)
+    # the input's value reaches the server as its own event; a person types slower than
+    # Playwright, so let it land before the key that submits it
+    page.wait_for_timeout(300)
     page.press("#gs-line", "Enter")
     page.wait_for_function("(n) => gs.state.lastReply && gs.state.lastReply.line === %s" % json.dumps(line)
                            + " && (gs.state.lastReply.line + '#' !== n || true)", arg=n, timeout=15000)
