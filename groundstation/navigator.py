@@ -429,13 +429,12 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
         warnings.append(f"cannot keep clear of {who} within the speed and acceleration limits")
 
     # 4. The setpoint, never outside the geofence: the barriers keep it in to rounding, and
-    # a rounding micrometre past a wall is clamped back with the velocity into it removed.
+    # a rounding micrometre past a wall is put back on it (the velocity is left to the next
+    # tick's barrier, so no limit is broken by the correction).
     x_new = vec.add(x, vec.scale(v_new, dt))
     lo, hi = geofence_bounds(arena)
     if not all(lo[i] <= x_new[i] <= hi[i] for i in range(3)):
-        clamped = tuple(min(max(x_new[i], lo[i]), hi[i]) for i in range(3))
-        v_new = tuple(0.0 if clamped[i] != x_new[i] else v_new[i] for i in range(3))  # type: ignore[assignment]
-        x_new = clamped  # type: ignore[assignment]
+        x_new = tuple(min(max(x_new[i], lo[i]), hi[i]) for i in range(3))  # type: ignore[assignment]
     accel = vec.scale(vec.sub(v_new, v), 1.0 / dt)
     new_state = NavigatorState(t, x_new, v_new, g, vg)  # type: ignore[arg-type]
     sp = NavSetpoint(t, x_new, v_new, _course(goal, x_new, world))

@@ -107,7 +107,7 @@ def say(page, line: str) -> dict:
     page.fill("#gs-line", line)
     # the input's value reaches the server as its own event; a person types slower than
     # Playwright, so let it land before the key that submits it
-    page.wait_for_timeout(300)
+    page.wait_for_timeout(1000)
     page.press("#gs-line", "Enter")
     page.wait_for_function("(n) => gs.state.lastReply && gs.state.lastReply.line === %s" % json.dumps(line)
                            + " && (gs.state.lastReply.line + '#' !== n || true)", arg=n, timeout=15000)
