@@ -1,8 +1,9 @@
 """The ArduPilot Copter dialect (TECHNICAL_NOTES 7.2, 7.2a): modes, setpoint encoding, hold.
 
 Attitude flight is GUIDED_NOGPS with SET_ATTITUDE_TARGET: an absolute NED/FRD attitude
-quaternion (yaw from ``AttitudeCommand.yaw`` or integrated from ``yaw_rate``), the body
-rates as a full triple (0, 0, yaw rate: ArduPilot takes all three or none), and thrust
+quaternion (the absolute yaw of ``AttitudeCommand.yaw``), the body rates as a full triple
+(0, 0, yaw-rate feed-forward: ArduPilot takes all three or none; all zero is the same as
+none), and thrust
 read as a climb-rate demand (0.5 holds; (t - 0.5) * 2 * WPNAV_SPEED_UP up, (0.5 - t) * 2 *
 WPNAV_SPEED_DN down) unless GUID_OPTIONS bit 3 makes thrust raw throttle.
 """

@@ -1,7 +1,9 @@
 """The PX4 dialect (TECHNICAL_NOTES 7.3, 7.3a): modes, setpoint encoding, hold.
 
 OFFBOARD attitude flight: SET_ATTITUDE_TARGET with the attitude quaternion (NED/FRD, yaw
-absolute), body rates ignored (type_mask 7) and *normalized thrust* from
+absolute), roll and pitch rates ignored, the body yaw rate as feed-forward to the
+quaternion's yaw when there is one (type_mask 3; else 7, all rates ignored), and
+*normalized thrust* from
 ``AttitudeCommand.thrust`` (the ground station closes the altitude loop). Setpoints must
 stream above 2 Hz for more than a second before OFFBOARD is asked; if they stop for
 COM_OF_LOSS_T PX4 fails over (to RTL in the observed SITL), so the driver's hold is an
@@ -117,12 +119,14 @@ class PX4Dialect:
 
     def encode(self, cmd: AttitudeCommand, yaw_enu: float, time_boot_ms: int, sysid: int,
                compid: int) -> mavlink.MAVLink_set_attitude_target_message:
-        """SET_ATTITUDE_TARGET: attitude + normalized thrust, body rates ignored (mask 7)."""
+        """SET_ATTITUDE_TARGET: attitude + normalized thrust; the yaw-rate feed-forward with
+        type_mask 3 when it is not zero, else every rate ignored (type_mask 7)."""
         if cmd.thrust is None:
             raise ValueError("PX4 takes normalized thrust: AttitudeCommand.thrust is needed")
         q = frames.attitude_to_ned_q(cmd.roll, cmd.pitch, yaw_enu)
+        ff = frames.yaw_rate_enu_to_ned(cmd.yaw_rate)
         return mavlink.MAVLink_set_attitude_target_message(
-            time_boot_ms & 0xFFFFFFFF, sysid, compid, 7, q, 0.0, 0.0, 0.0,
+            time_boot_ms & 0xFFFFFFFF, sysid, compid, 3 if ff != 0.0 else 7, q, 0.0, 0.0, ff,
             min(1.0, max(0.0, float(cmd.thrust))))
 
     def hold_message(self, *args, **kwargs) -> None:

@@ -719,10 +719,12 @@ class AttitudeStream:
             self._stop(f"stale setpoint: t = {cmd.t:.3f} s is {now - cmd.t:.3f} s old (period {self.period:.3f} s)")
             raise StreamStopped(self.fault)
         v = self.vehicle
-        if cmd.yaw is not None:
+        if cmd.yaw is not None:  # an absolute target, or the last one kept: never integrated
+            if not math.isfinite(cmd.yaw):
+                self.rejected += 1
+                self._stop(f"setpoint yaw is not finite ({cmd.yaw!r})")
+                raise StreamStopped(self.fault)
             self._yaw = frames.wrap_pi(cmd.yaw)
-        elif self._last_t is not None:
-            self._yaw = frames.wrap_pi(self._yaw + cmd.yaw_rate * (cmd.t - self._last_t))
         msg = v.dialect.encode(cmd, self._yaw, v.time_boot_ms(), v.sysid, v.compid)
         v.transport.send(msg, v.sysid)
         self.sent += 1
@@ -735,7 +737,7 @@ class AttitudeStream:
 
     @property
     def yaw(self) -> float:
-        """The yaw target (rad, ENU) the stream is holding or integrating."""
+        """The yaw target (rad, ENU) the stream sent last (or the vehicle's yaw at the start)."""
         return self._yaw
 
     @property

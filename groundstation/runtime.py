@@ -115,10 +115,19 @@ def load_station_config(user_dir: str | Path | None = None) -> StationConfig:
 
 
 def camera_pose(pose: Pose, camera: Camera, pitch: float | None = None) -> tuple[Vec3, Orientation]:
-    """Where a drone's camera is and looks: the body's position, its heading as yaw, the
-    mount's pitch (fixed) or ``pitch`` (gimbal), no roll (the mount levels the image)."""
+    """Where a drone's camera is and looks, as mounted. A fixed camera tilts with the
+    body: the mount's pitch about the body's left axis, then the drone's full attitude
+    (roll and pitch included, so a drone leaning into a move frames what the camera really
+    sees). A gimbal levels the image: the body's heading, the gimbal's ``pitch``, no roll."""
     p = camera.mount.clamp_pitch(0.0 if pitch is None else pitch)
-    return pose.position, Orientation(pose.heading, p, 0.0)
+    if not camera.mount.is_fixed:
+        return pose.position, Orientation(pose.heading, p, 0.0)
+    q = pose.orientation
+    cp, sp = math.cos(p), math.sin(p)
+    forward = frames.q_rotate(q, (cp, 0.0, sp))  # body FLU: x forward, y left, z up
+    up = frames.q_rotate(q, (-sp, 0.0, cp))
+    right = frames.q_rotate(q, (0.0, -1.0, 0.0))
+    return pose.position, Orientation.from_basis(right, forward, up)
 
 
 def framing_of(camera: Camera, position: Vec3, orientation: Orientation, subjects: Mapping[str, Pose],
@@ -169,7 +178,12 @@ class DroneLoop:
         self.camera = camera
         self.camera_name = cfg.camera
         ccfg = station.control_config
-        if getattr(vehicle, "dialect", None) is not None and vehicle.dialect.name == "px4":
+        dialect = getattr(getattr(vehicle, "dialect", None), "name", None)
+        if dialect in ("ardupilot", "px4"):
+            # the model of this autopilot (config/control.toml [ardupilot] / [px4], fitted to
+            # its recordings), the user's own [model] on top
+            ccfg = replace(load_control_config(station.config_dir, dialect), controller=ccfg.controller)
+        if dialect == "px4":
             ccfg = replace(ccfg, thrust_mode=True)  # OFFBOARD attitude takes thrust, not climb rate
         self.control_config = replace(ccfg, dt=1.0 / station.cfg.rate_hz)
         self.controller = make_controller(self.control_config)
@@ -419,12 +433,15 @@ class DroneLoop:
             self._landing = False
 
     def _with_yaw(self, cmd: AttitudeCommand) -> AttitudeCommand:
-        """Integrate the yaw target here, in station time (the driver's clock is wall time)."""
-        dt = self.control_config.dt
+        """The command with an absolute yaw: the controller's aim, else (a hold, the idle
+        stream while arming) the last yaw sent, or the vehicle's own at the start. Never
+        integrated from a rate: an integrated target drifts from the real yaw."""
+        if cmd.yaw is not None:
+            self.yaw_target = frames.wrap_pi(cmd.yaw)
+            return cmd
         if self.yaw_target is None:
             self.yaw_target = self.vehicle.yaw or 0.0
-        self.yaw_target = frames.wrap_pi(self.yaw_target + cmd.yaw_rate * dt)
-        return replace(cmd, yaw=self.yaw_target)
+        return replace(cmd, yaw=self.yaw_target, yaw_rate=0.0)
 
     def _wall_stamped(self, cmd: AttitudeCommand) -> AttitudeCommand:
         """The driver checks staleness on its own (wall, monotonic) clock."""

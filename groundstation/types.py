@@ -295,13 +295,17 @@ class NavSetpoint:
 class AttitudeCommand:
     """What the controller asks of the autopilot at time ``t`` (s): the generic controls.
 
-    ``roll`` and ``pitch`` (rad) in aviation usage on the drone's body: roll positive puts
-    the right side down, pitch positive puts the nose up (so forward flight is a negative
-    pitch). ``yaw_rate`` (rad/s) counter-clockwise seen from above (ENU); ``yaw`` (rad,
-    ENU, CCW from east) the heading the attitude should hold, or None for the driver to
-    integrate ``yaw_rate`` from the current heading. ``climb_rate`` (m/s, up positive) for
-    autopilots that close the vertical loop (ArduPilot's default); ``thrust`` (normalized
-    collective, 0..1) for those that take thrust (PX4, ArduPilot with GUID_OPTIONS bit 3).
+    ``roll`` and ``pitch`` (rad) in aviation usage about the heading ``yaw``: roll positive
+    puts the right side down, pitch positive puts the nose up (so forward flight is a
+    negative pitch); both autopilots turn the thrust vector to this attitude's first, so
+    the tilt acts in the frame of ``yaw``, whatever the drone's yaw is at that moment.
+    ``yaw`` (rad, ENU, CCW from east) the absolute heading for the autopilot's attitude loop
+    to track, or None to keep the last one sent (never integrated from a rate: a target
+    integrated on the ground drifts from the real yaw). ``yaw_rate`` (rad/s, CCW seen from
+    above) the body yaw-rate feed-forward sent with it (0: none). ``climb_rate`` (m/s, up
+    positive) for autopilots that close the vertical loop (ArduPilot's default); ``thrust``
+    (normalized collective, 0..1) for those that take thrust (PX4, ArduPilot with
+    GUID_OPTIONS bit 3).
     """
 
     t: float

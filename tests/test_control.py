@@ -1,10 +1,10 @@
-"""Servo control (groundstation/control/, TECHNICAL_NOTES 6): models, estimator, feedback.
+"""Servo control (groundstation/control/, TECHNICAL_NOTES 6): models, estimator, feedback, aim.
 
 Pure and fast. The closed-loop tests fly the SITL fake's own airframe
-(fakes/sitl/physics.py: second-order attitude loop, motor lag, quadratic drag), which is
-deliberately not the controller's model, in-process at 250 Hz with the control at 50 Hz:
-the airframe of the fake's ArduPilot personality, the one the default model was
-identified on (tests/test_control_mavlink.py flies the same through MAVLink).
+(fakes/sitl/physics.py), which is deliberately not the controller's model, in-process at
+250 Hz with the control at 50 Hz: the airframe of the fake's ArduPilot personality
+(tests/test_control_mavlink.py flies the same through MAVLink). The absolute yaw the
+controller sends is the airframe's yaw demand, as the autopilot's attitude loop takes it.
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ from fakes.sitl.physics import Demand, PhysicsParams, Quad
 from groundstation.config import ConfigError
 from groundstation.control import make_controller
 from groundstation.control.estimator import StateEstimator
-from groundstation.control.feedback import (LqrController, attitude_from_world_accel, course_error, dlqr,
-                                            saturate_body_accel)
+from groundstation.control.feedback import (CourseRate, LqrController, aim, attitude_from_world_accel,
+                                            course_error, dlqr, saturate_body_accel)
 from groundstation.control.models import (G, ControlConfig, HoverThrust, body_accel_from_attitude,
-                                          control_config_from_raw, course_model, first_order_axis,
-                                          first_order_axis_expm, load_control_config, translation_model)
+                                          control_config_from_raw, first_order_axis, first_order_axis_expm,
+                                          load_control_config, tilt_axis, translation_model)
 from groundstation.control.pid import PidController
 from groundstation.frames import wrap_pi
 from groundstation.types import AttitudeCommand, NavSetpoint, Pose
@@ -53,21 +53,45 @@ def test_closed_form_zoh_equals_expm_of_the_augmented_matrix(T, tau, k):
 
 
 def test_translation_input_matrix_rotates_with_the_course():
-    F, B = translation_model(0.02, 0.4, 1.0, math.pi / 2)
+    F, B = translation_model(0.02, 0.4, 1.0, math.pi / 2, tau_tilt=0.18)
     # facing +y, a forward acceleration moves +y, a leftward one moves -x
     x_next = B @ np.array([1.0, 0.0])
-    assert x_next[2] > 0 and abs(x_next[0]) < 1e-12
+    assert x_next[3] > 0 and abs(x_next[0]) < 1e-12
     x_next = B @ np.array([0.0, 1.0])
-    assert x_next[0] < 0 and abs(x_next[2]) < 1e-12
-    assert F.shape == (4, 4) and F[0, 1] == pytest.approx(0.019508, abs=1e-6)
+    assert x_next[0] < 0 and abs(x_next[3]) < 1e-12
+    assert F.shape == (6, 6)
 
 
-def test_course_model_is_a_lag_on_the_yaw_rate():
-    A, B = course_model(0.02, 0.25, 1.0)
-    x = np.zeros((2, 1))
-    for _ in range(500):
+def test_tilt_axis_lags_the_command_and_drags_the_velocity():
+    A, B = tilt_axis(0.02, 4.1, 0.976, 0.18)
+    x = np.zeros((3, 1))
+    for _ in range(9):  # 0.18 s: the tilt acceleration reaches 63 % of k u
         x = A @ x + B * 1.0
-    assert x[1, 0] == pytest.approx(1.0, abs=1e-6)  # omega -> k_c u
+    assert x[2, 0] == pytest.approx(0.976 * (1 - math.exp(-1)), rel=1e-3)
+    for _ in range(5000):  # 100 s: v -> k u tau
+        x = A @ x + B * 1.0
+    assert x[1, 0] == pytest.approx(0.976 * 4.1, rel=1e-3)
+    # a long tilt lag is the same model slower, never a different gain
+    A2, B2 = tilt_axis(0.02, 4.1, 0.976, 1.0)
+    y = np.zeros((3, 1))
+    for _ in range(5000):
+        y = A2 @ y + B2 * 1.0
+    assert y[1, 0] == pytest.approx(x[1, 0], rel=1e-3)
+
+
+def test_per_autopilot_models_come_from_the_recordings(tmp_path):
+    ap, px4 = load_control_config(autopilot="ardupilot"), load_control_config(autopilot="px4")
+    assert ap.tau == pytest.approx(4.1, rel=0.1) and px4.tau == pytest.approx(1.02, rel=0.1)
+    assert 0.2 < ap.yaw_lag < 0.3 and 0.35 < px4.yaw_lag < 0.45
+    assert ap.tau_tilt < px4.tau_tilt
+    # the user's [model] wins over the shipped per-autopilot one; their [px4] replaces keys of it
+    (tmp_path / "control.toml").write_text("[model]\nyaw_lag = 0.5\n[px4]\ntau = 2.0\n")
+    assert load_control_config(tmp_path, "ardupilot").yaw_lag == 0.5
+    assert load_control_config(tmp_path, "px4").tau == 2.0 and load_control_config(tmp_path, "px4").yaw_lag == 0.5
+    with pytest.raises(ConfigError, match="bogus"):
+        control_config_from_raw({"px4": {"bogus": 1}}, "px4")
+    with pytest.raises(ConfigError, match="autopilot"):
+        control_config_from_raw({}, "inav")
 
 
 def test_body_accel_signs():
@@ -124,12 +148,36 @@ def test_course_error_wraps_the_short_way():
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
-def test_course_step_across_180_goes_the_short_way(name):
+def test_the_aim_is_the_absolute_course_whatever_the_drone_yaw(name):
+    """No station yaw loop: the yaw sent is the setpoint's course (led by yaw_lag times its
+    rate), independent of the estimated yaw, so no lagging or mirrored autopilot can make
+    the station's yaw target run away; the tilt is meant about that yaw."""
     cfg = ControlConfig(controller=name)
-    ctrl = make_controller(cfg)
-    est = estimate(course=math.radians(179))
-    cmd = ctrl.command(0.0, est, NavSetpoint(0.0, (0, 0, 0), (0, 0, 0), math.radians(-179)))
-    assert 0.0 < cmd.yaw_rate < math.radians(20)  # CCW, 2 degrees' worth
+    for est_course in (0.0, 1.0, -2.5, math.pi):
+        ctrl = make_controller(cfg)
+        cmd = ctrl.command(0.0, estimate(course=est_course), NavSetpoint(0.0, (1.0, 0.0, 0.0), (0, 0, 0), 0.5))
+        assert cmd.yaw == pytest.approx(0.5) and cmd.yaw_rate == 0.0
+        # +x from a drone facing 0.5 rad: forward and to the right (roll right, nose down)
+        assert cmd.pitch < 0 and cmd.roll > 0
+        fwd, left = body_accel_from_attitude(cmd.roll, cmd.pitch)
+        world = (math.cos(0.5) * fwd - math.sin(0.5) * left, math.sin(0.5) * fwd + math.cos(0.5) * left)
+        assert math.atan2(world[1], world[0]) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_aim_leads_a_turning_course_by_the_autopilot_lag():
+    cfg = ControlConfig(yaw_lag=0.3)
+    ctrl = LqrController(cfg)
+    rate = math.radians(30)
+    for i in range(100):  # 2 s of a 30 deg/s course ramp
+        t = i * cfg.dt
+        cmd = ctrl.command(t, estimate(), NavSetpoint(t, (0.0, 0.0, 0.0), (0, 0, 0), wrap_pi(rate * t)))
+    assert wrap_pi(cmd.yaw - rate * t) == pytest.approx(0.3 * rate, rel=0.02)
+    assert aim(0.0, 10.0, cfg)[0] == pytest.approx(0.3 * cfg.max_yaw_rate)  # the lead is limited
+    assert aim(0.0, 0.2, replace(cfg, yaw_rate_ff=True))[1] == pytest.approx(0.2)
+    # a course step is not a turn: the rate estimate sees at most max_yaw_rate per tick
+    cr = CourseRate(limit=cfg.max_yaw_rate)
+    cr.update(0.0, 0.0)
+    assert cr.update(0.02, 3.0) <= cfg.max_yaw_rate
 
 
 def estimate(position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), course=0.0):
@@ -202,21 +250,21 @@ def test_estimator_converges_on_noisy_positions_and_survives_dropped_frames():
             assert not s.updated
     assert math.dist(s.position, truth(s.t)) < 0.01
     assert s.velocity == pytest.approx(v, abs=0.05)
-    assert s.course == pytest.approx(2.0, abs=0.01)
+    assert s.course == pytest.approx(2.0, abs=0.02)  # 4 sigma of the mocap yaw noise
 
 
 @given(c=st.floats(-math.pi, math.pi), pitch=st.floats(-0.3, 0.3), roll=st.floats(-0.3, 0.3),
        v=st.tuples(st.floats(-2, 2), st.floats(-2, 2)))
 @settings(max_examples=40, deadline=None)
 def test_estimator_prediction_is_the_time_variant_model(c, pitch, roll, v):
-    """The estimator rotates u_b into the world and uses B0 (x) I: the same as F x + B_k u_b
-    with B_k = B0 (x) R(c_k) of translation_model."""
-    cfg = ControlConfig(tau=0.7, k=0.9)
-    est = StateEstimator(cfg, Pose.from_heading(0.0, (1.0, 2.0, 1.0), c))
-    est.translation.x[:, 0] = (1.0, v[0], 2.0, v[1])
+    """The estimator rotates u_b into the world by the yaw sent with it and uses B0 (x) I:
+    the same as F x + B_k u_b with B_k = B0 (x) R(c_k) of translation_model."""
+    cfg = ControlConfig(tau=0.7, k=0.9, tau_tilt=0.2)
+    est = StateEstimator(cfg, Pose.from_heading(0.0, (1.0, 2.0, 1.0), 0.3))
+    est.translation.x[:, 0] = (1.0, v[0], 0.1, 2.0, v[1], -0.2)
     x0 = est.translation.x.copy()
-    est.predict(AttitudeCommand(0.0, roll, pitch, 0.0, 0.0))
-    F, B = translation_model(cfg.dt, cfg.tau, cfg.k, c)
+    est.predict(AttitudeCommand(0.0, roll, pitch, 0.0, 0.0, yaw=c))  # about the yaw SENT
+    F, B = translation_model(cfg.dt, cfg.tau, cfg.k, c, cfg.tau_tilt)
     u_b = np.array(body_accel_from_attitude(roll, pitch))
     assert est.translation.x[:, 0] == pytest.approx(F @ x0[:, 0] + B @ u_b, abs=1e-12)
 
@@ -255,7 +303,7 @@ AIRFRAME = load_settings("ardupilot").autopilot.physics  # the default model was
 def simulate(cfg: ControlConfig, ref, seconds: float, yaw0: float = 0.0, start=(0.0, 0.0, 2.0), seed: int = 0,
              drop: float = 0.0, params: PhysicsParams = AIRFRAME):
     """Fly Quad under the controller; returns ([(t, truth, setpoint)], controller). The
-    autopilot side (a yaw target integrated from the yaw rate, a PI climb-rate loop, or the
+    autopilot side (the absolute yaw the controller sends, a PI climb-rate loop, or the
     command's thrust as throttle) is the harness's; ``drop`` is the mocap frame loss rate."""
     p = params
     rng = random.Random(seed)
@@ -263,18 +311,18 @@ def simulate(cfg: ControlConfig, ref, seconds: float, yaw0: float = 0.0, start=(
     q.state = replace(q.state, landed=False, motor=p.hover_throttle)
     ctrl = make_controller(cfg)
     m = q.measure()
-    est = StateEstimator(cfg, Pose.from_heading(0.0, m.position, m.yaw))
+    est = StateEstimator(cfg, Pose(0.0, m.position, m.orientation))
     cmd, yaw_target, vz_int = None, q.state.yaw, 0.0
     n_sub = int(round(cfg.dt / PHYS_DT))
     out = []
     for i in range(int(round(seconds / cfg.dt))):
         t = i * cfg.dt
         m = q.measure()
-        frame = None if rng.random() < drop else Pose.from_heading(t, m.position, m.yaw)
+        frame = None if rng.random() < drop else Pose(t, m.position, m.orientation)
         e = est.step(t, cmd, frame) if i else est.state()
         sp, acc, crate = ref(t)
         cmd = ctrl.command(t, e, sp, acc, crate)
-        yaw_target = wrap_pi(yaw_target + cmd.yaw_rate * cfg.dt)
+        yaw_target = cmd.yaw if cmd.yaw is not None else yaw_target
         s = q.state
         err = cmd.climb_rate - s.velocity[2]
         vz_int = max(-0.3, min(0.3, vz_int + 0.12 * err * cfg.dt))

@@ -1,11 +1,17 @@
-"""Full-state feedback on the estimated state (TECHNICAL_NOTES 6.4).
+"""Full-state feedback on the estimated state, and the aim (TECHNICAL_NOTES 6.4).
 
-Gains from the discrete algebraic Riccati equation on the models of :mod:`.models`.
-Tracking: world virtual acceleration u~ = u_ff - L ([x^, v^] - [x_r, v_r]) per axis with
-u_ff = (a_r + v_r/tau)/k, rotated into the body by the estimated course, saturated to the
-tilt limit and turned into aviation roll/pitch (the position error limited so that it
-asks for at most ``max_speed``); the course the same way with a wrapped
-error and yaw-rate feed-forward; the altitude through the climb-rate model. No integral
+Translation: gains from the discrete algebraic Riccati equation on the tilt-lag model of
+:mod:`.models`; world virtual acceleration u~ = u_ff - L ([x^, v^, a^] - [x_r, v_r, a_r])
+per axis with u_ff = (a_r + v_r/tau)/k, turned into roll/pitch IN THE FRAME OF THE YAW
+THAT IS SENT (real autopilots turn the thrust vector to the target's at once and the yaw
+after it, so the tilt must be meant about the target yaw, not the measured one), saturated
+to the tilt limit, the position error limited so that it asks for at most ``max_speed``.
+
+Aim (:func:`aim`): the absolute course the camera needs, led by the autopilot's measured
+lag behind a yaw ramp (``yaw_lag`` times the course rate), with the course rate as body
+yaw-rate feed-forward where configured. The station closes no yaw loop of its own: the
+autopilot's attitude loop tracks an absolute target, and nothing the station integrates
+can drift away from the real yaw. Altitude through the climb-rate model. No integral
 state, so saturation cannot wind anything up; the returned (saturated) command is the one
 to feed :meth:`StateEstimator.step`.
 """
@@ -18,8 +24,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from groundstation.control.estimator import EstimatedState
-from groundstation.control.models import (ControlConfig, HoverThrust, course_model, first_order_axis,
-                                          vertical_model)
+from groundstation.control.models import ControlConfig, HoverThrust, tilt_axis, vertical_model
 from groundstation.frames import wrap_pi
 from groundstation.types import AttitudeCommand, NavSetpoint, Vec3
 
@@ -61,6 +66,35 @@ def attitude_from_world_accel(a_world: tuple[float, float], course: float, g: fl
     return math.atan(-left / g), math.atan(-fwd / g), (fwd, left)
 
 
+class CourseRate:
+    """The course reference's rate (rad/s) by differencing successive setpoints' courses
+    (wrapped), each difference limited to ``limit`` (rad/s: a course step is not a turn)
+    and low-passed over ``tau`` (s): the navigator gives a course, not its rate."""
+
+    def __init__(self, tau: float = 0.1, limit: float = math.radians(90.0)) -> None:
+        self.tau = tau
+        self.limit = limit
+        self.rate = 0.0
+        self._last: tuple[float, float] | None = None
+
+    def update(self, t: float, course: float) -> float:
+        if self._last is not None and t > self._last[0]:
+            dt = t - self._last[0]
+            raw = clamp(wrap_pi(course - self._last[1]) / dt, self.limit)
+            self.rate += min(1.0, dt / self.tau) * (raw - self.rate)
+        self._last = (t, course)
+        return self.rate
+
+
+def aim(course: float, course_rate: float, cfg: ControlConfig) -> tuple[float, float]:
+    """(yaw to send rad, body yaw-rate feed-forward rad/s) for a camera that must point
+    along ``course`` (rad, ENU) turning at ``course_rate`` (rad/s): the course led by the
+    autopilot's ramp lag (so its yaw arrives on the course, not ``yaw_lag`` behind it), the
+    rate limited to ``max_yaw_rate``; the feed-forward only with ``yaw_rate_ff``."""
+    rate = clamp(course_rate, cfg.max_yaw_rate)
+    return wrap_pi(course + cfg.yaw_lag * rate), (rate if cfg.yaw_rate_ff else 0.0)
+
+
 class ThrustLoop:
     """Climb-rate command -> thrust (0..1) for thrust autopilots, with the online hover-thrust
     estimate: each call first learns from the previous tick (the thrust sent then, and the
@@ -93,37 +127,37 @@ class LqrController:
     def __init__(self, cfg: ControlConfig) -> None:
         self.cfg = cfg
         # gains as Python floats: numpy scalar arithmetic is slow in the 50 Hz tick
-        A, B = first_order_axis(cfg.dt, cfg.tau, cfg.k)
-        self.L = dlqr(A, B, np.diag([cfg.lqr_q_pos, cfg.lqr_q_vel]), np.array([[cfg.lqr_r]])).ravel().tolist()
+        A, B = tilt_axis(cfg.dt, cfg.tau, cfg.k, cfg.tau_tilt)
+        self.L = dlqr(A, B, np.diag([cfg.lqr_q_pos, cfg.lqr_q_vel, cfg.lqr_q_acc]),
+                      np.array([[cfg.lqr_r]])).ravel().tolist()
         self.e_max = cfg.max_speed * self.L[1] / self.L[0]  # m, position error at max_speed
-        Ac, Bc = course_model(cfg.dt, cfg.tau_course, cfg.k_course)
-        self.L_course = dlqr(Ac, Bc, np.diag([cfg.lqr_q_course, cfg.lqr_q_course_rate]),
-                             np.array([[cfg.lqr_r_course]])).ravel().tolist()
         Az, Bz = vertical_model(cfg.dt, cfg.tau_climb, cfg.k_climb)
         self.L_z = dlqr(Az, Bz, np.diag([cfg.lqr_q_z, cfg.lqr_q_vz]), np.array([[cfg.lqr_r_z]])).ravel().tolist()
         self.thrust_loop = ThrustLoop(cfg)
+        self.course_rate = CourseRate(limit=cfg.max_yaw_rate)
 
     def command(self, t: float, est: EstimatedState, sp: NavSetpoint, accel: Vec3 = (0.0, 0.0, 0.0),
-                course_rate: float = 0.0) -> AttitudeCommand:
+                course_rate: float | None = None) -> AttitudeCommand:
         """The saturated command at ``t`` (s) for setpoint ``sp`` with reference acceleration
-        ``accel`` (m/s^2, ENU) and course rate (rad/s) as feed-forward."""
+        ``accel`` (m/s^2, ENU) as feed-forward and the course's rate (rad/s; None: from the
+        setpoints' courses)."""
         cfg, L = self.cfg, self.L
-        # u = ff - L1 (v - v_r + (L0/L1) e): far away, (L0/L1) e is a speed demand; it is
-        # limited to max_speed so a drone without drag is not flung at a distant target
+        rate = self.course_rate.update(t, sp.course)
+        yaw, yaw_rate = aim(sp.course, rate if course_rate is None else course_rate, cfg)
+        # u = ff - L1 (v - v_r + (L0/L1) e) - L2 (a - a_r): far away, (L0/L1) e is a speed
+        # demand; it is limited to max_speed so a drone is not flung at a distant target
         ex, ey = est.position[0] - sp.position[0], est.position[1] - sp.position[1]
         e = math.hypot(ex, ey)
         if e > self.e_max:
             ex, ey = ex * self.e_max / e, ey * self.e_max / e
         a_world = []
         for i, err in enumerate((ex, ey)):
-            ff = (accel[i] + sp.velocity[i] / cfg.tau) / cfg.k
-            a_world.append(ff - L[0] * err - L[1] * (est.velocity[i] - sp.velocity[i]))
-        roll, pitch, _ = attitude_from_world_accel((a_world[0], a_world[1]), est.course, cfg.g, cfg.max_tilt)
-        e_c = course_error(est.course, sp.course)
-        yaw_rate = course_rate / cfg.k_course - self.L_course[0] * e_c - self.L_course[1] * (est.course_rate - course_rate)
-        yaw_rate = clamp(yaw_rate, cfg.max_yaw_rate)
+            a_ref = accel[i] + sp.velocity[i] / cfg.tau
+            a_world.append(a_ref / cfg.k - L[0] * err - L[1] * (est.velocity[i] - sp.velocity[i])
+                           - L[2] * (est.acceleration[i] - a_ref))
+        roll, pitch, _ = attitude_from_world_accel((a_world[0], a_world[1]), yaw, cfg.g, cfg.max_tilt)
         climb = (sp.velocity[2] / cfg.k_climb - self.L_z[0] * (est.position[2] - sp.position[2])
                  - self.L_z[1] * (est.velocity[2] - sp.velocity[2]))
         climb = clamp(climb, cfg.max_climb_rate)
         thrust = self.thrust_loop.thrust(t, est, climb, roll, pitch)
-        return AttitudeCommand(t, roll, pitch, yaw_rate, climb, thrust)
+        return AttitudeCommand(t, roll, pitch, yaw_rate, climb, thrust, yaw)

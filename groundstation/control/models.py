@@ -1,17 +1,21 @@
-"""Explicit discrete time-variant state-space models of the drone (TECHNICAL_NOTES 6.2).
+"""Explicit discrete state-space models of the drone under a real autopilot (TECHNICAL_NOTES 6.2).
 
-Three decoupled models, each ZOH-discretised with sample time ``T`` (s):
+Fitted to recordings of the real ArduCopter SITL and PX4 SIH (tests/data/autopilot/), not
+to our own fake. Each ZOH-discretised with sample time ``T`` (s):
 
-* translation, per horizontal world axis, state (position m, velocity m/s), input the
-  world "virtual acceleration" u~ = R(c) u_b (m/s^2) where u_b = (a_fwd, a_left) is the
-  tilt acceleration in the body (FLU): v' = -v/tau + k u;
-* course, state (c rad, omega rad/s), input the yaw-rate command (rad/s):
-  c' = omega, omega' = (k_c u - omega)/tau_c;
-* vertical, state (z m, vz m/s), input the climb-rate command (m/s), the same lag;
-  plus an online hover-thrust estimate for thrust autopilots (:class:`HoverThrust`).
+* translation, per horizontal world axis, state (position m, velocity m/s, tilt
+  acceleration m/s^2), input the commanded world "virtual acceleration" u~ = R(psi) u_b
+  (m/s^2), u_b = (a_fwd, a_left) the tilt acceleration in the body of the yaw psi that is
+  SENT (both autopilots turn the thrust vector to the target's first, the yaw after):
+  v' = a - v/tau, a' = (k u - a)/tau_tilt (the autopilot's tilt lag, its dead time lumped in);
+* course: not a feedback model any more. The station sends the absolute course the camera
+  needs and the autopilot's own attitude loop tracks it; what the aim needs of that loop
+  is how far it trails a ramp, ``yaw_lag`` (s), to lead the course by (feedback.aim);
+* vertical, state (z m, vz m/s), input the climb-rate command (m/s): vz lags k_climb u
+  by tau_climb; plus an online hover-thrust estimate for thrust autopilots (:class:`HoverThrust`).
 
-The translation input matrix B_k = B0 (x) R(c_k) rotates with the course: that is the
-time-variant part (:func:`translation_model`).
+``config/control.toml`` holds one ``[ardupilot]`` and one ``[px4]`` model (selected by the
+vehicle's dialect, :func:`load_control_config`); a user's ``[model]`` goes on top.
 """
 
 from __future__ import annotations
@@ -34,41 +38,45 @@ G = 9.80665  # m/s^2
 
 @dataclass(frozen=True)
 class ControlConfig:
-    """Everything the servo control needs (SI units, angles in rad). Defaults mirror
-    ``config/control.toml``; see :func:`load_control_config`."""
+    """Everything the servo control needs (SI units, angles in rad). The model defaults are
+    ArduCopter's, fitted to its recordings; ``config/control.toml`` carries both autopilots'
+    (:func:`load_control_config` picks one by the vehicle's dialect)."""
 
     controller: str = "lqr"  # "lqr" | "pid"
     dt: float = 0.02  # s, control period T
     thrust_mode: bool = False  # also fill AttitudeCommand.thrust (PX4, GUID_OPTIONS bit 3)
-    # models: identified on the SITL fake (config/control.toml says how)
-    tau: float = 1000.0  # s, velocity response to tilt (1000: no drag measurable)
-    k: float = 0.9625  # gain of that response (1 when u_b is the tilt acceleration)
-    tau_course: float = 0.02589  # s, yaw-rate lag
-    k_course: float = 1.049
-    tau_climb: float = 0.1171  # s, climb-rate lag
-    k_climb: float = 1.034
+    # models (fitted to the recordings of the real autopilot; config/control.toml says how)
+    tau: float = 4.1  # s, velocity time constant of the drag (v' = a - v/tau)
+    k: float = 0.976  # tilt acceleration per g tan(tilt) commanded (1: exactly g tan)
+    tau_tilt: float = 0.18  # s, the tilt's lag behind the command (its dead time lumped in)
+    tilt_delay: float = 0.04  # s, the dead time alone (informational: the fit's L)
+    yaw_lag: float = 0.26  # s, how far the yaw trails a quaternion yaw ramp (the aim leads by it)
+    yaw_rate_ff: bool = False  # also send the course rate as body yaw-rate feed-forward
+    tau_climb: float = 0.45  # s, climb-rate lag (t63 of the recorded climb steps)
+    k_climb: float = 1.0
     hover_thrust: float = 0.5  # initial hover-thrust estimate (0..1)
     hover_tau: float = 2.0  # s, time constant of the online hover-thrust estimate
     # vehicle limits
     max_tilt: float = math.radians(20.0)  # rad, on roll and on pitch
-    max_yaw_rate: float = math.radians(90.0)  # rad/s
+    max_yaw_rate: float = math.radians(90.0)  # rad/s, the most the aim's lead and feed-forward assume
     max_climb_rate: float = 1.0  # m/s
     max_speed: float = 2.0  # m/s, the most the position error asks for (the reference's velocity adds)
-    # LQR weights (per axis: position/angle error, rate error; input)
+    # LQR weights (per axis: position error, velocity error, tilt-acceleration error; input)
     lqr_q_pos: float = 10.0
     lqr_q_vel: float = 1.0
+    lqr_q_acc: float = 0.05
     lqr_r: float = 0.5
-    lqr_q_course: float = 10.0
-    lqr_q_course_rate: float = 0.1
-    lqr_r_course: float = 0.5
     lqr_q_z: float = 10.0
     lqr_q_vz: float = 0.1
     lqr_r_z: float = 1.0
     # estimator (Kalman) noise
     sigma_pos: float = 0.003  # m, mocap position
     sigma_yaw: float = 0.005  # rad, mocap yaw
+    sigma_tilt: float = 0.01  # rad, mocap roll/pitch (the tilt acceleration is measured from it)
+    measure_tilt: bool = True  # correct the tilt acceleration from the pose's roll/pitch
     accel_noise: float = 1.0  # m/s^2, white-acceleration process noise (1 sigma)
-    yaw_accel_noise: float = 2.0  # rad/s^2
+    tilt_noise: float = 3.0  # m/s^3, process noise of the tilt acceleration (its lag is a model)
+    yaw_accel_noise: float = 5.0  # rad/s^2, the course filter's process noise (autopilots reach ~5)
     max_age: float = 0.1  # s, a mocap frame older than this is late: predict only
     # cascaded PID (ArduPilot's position controller structure)
     pid_pos_p: float = 1.5  # 1/s, position error -> velocity
@@ -76,15 +84,18 @@ class ControlConfig:
     pid_vel_i: float = 0.5  # 1/s^2
     pid_vel_d: float = 0.1  # (1)
     pid_vel_imax: float = 1.0  # m/s^2, integrator limit
-    pid_yaw_p: float = 3.0  # 1/s, course error -> yaw rate
     pid_z_p: float = 1.5  # 1/s, altitude error -> climb rate
     g: float = G
 
 
+#: control.toml's per-autopilot tables: the vehicle's dialect name -> its table
+AUTOPILOT_TABLES = ("ardupilot", "px4")
+
+
 def _toml_to_fields(raw: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for table in raw.values():
-        if not isinstance(table, Mapping):
+    for name, table in raw.items():
+        if not isinstance(table, Mapping) or name in AUTOPILOT_TABLES:
             continue
         for key, value in table.items():
             if key.endswith("_deg"):
@@ -94,13 +105,31 @@ def _toml_to_fields(raw: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def control_config_from_raw(raw: Mapping[str, Any]) -> ControlConfig:
+def control_config_from_raw(raw: Mapping[str, Any], autopilot: str | None = None,
+                            user: Mapping[str, Any] | None = None) -> ControlConfig:
     """A :class:`ControlConfig` from the tables of ``control.toml`` (keys ending ``_deg``
-    are degrees, converted to rad). Unknown keys are an error naming the key."""
+    are degrees, converted to rad): the general tables, then the ``[<autopilot>]`` table
+    ("ardupilot" | "px4", the vehicle's dialect) over them, then ``user`` (the user's own
+    general tables, e.g. a ``[model]`` identified on their vehicle) on top. Unknown keys
+    are an error naming the key."""
     from groundstation.config import ConfigError
 
     known = {f.name: f for f in fields(ControlConfig)}
     values = _toml_to_fields(raw)
+    if autopilot is not None:
+        if autopilot not in AUTOPILOT_TABLES:
+            raise ConfigError(f"control.toml: no model for autopilot {autopilot!r} "
+                              f"(known: {', '.join(AUTOPILOT_TABLES)})")
+        values.update(_toml_to_fields({"model": raw.get(autopilot, {})}))
+    for name in AUTOPILOT_TABLES:
+        table = raw.get(name, {})
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"control.toml: [{name}] must be a table")
+        for key in _toml_to_fields({"model": table}):
+            if key not in known:
+                raise ConfigError(f"control.toml: {name}.{key}: unknown key")
+    if user:
+        values.update(_toml_to_fields(user))
     kwargs: dict[str, Any] = {}
     for key, value in values.items():
         if key not in known:
@@ -117,21 +146,36 @@ def control_config_from_raw(raw: Mapping[str, Any]) -> ControlConfig:
                 kwargs[key] = float(value)
             except (TypeError, ValueError):
                 raise ConfigError(f"control.toml: {key} must be a number, not {value!r}") from None
+            if not math.isfinite(kwargs[key]):
+                raise ConfigError(f"control.toml: {key} must be finite, not {value!r}")
     cfg = replace(ControlConfig(), **kwargs)
     if cfg.controller not in ("lqr", "pid"):
         raise ConfigError(f"control.toml: controller must be \"lqr\" or \"pid\", not {cfg.controller!r}")
-    for name in ("dt", "tau", "k", "tau_course", "k_course", "tau_climb", "k_climb", "max_tilt",
+    for name in ("dt", "tau", "k", "tau_tilt", "tau_climb", "k_climb", "max_tilt",
                  "max_yaw_rate", "max_climb_rate", "max_speed"):
         if getattr(cfg, name) <= 0.0:
             raise ConfigError(f"control.toml: {name} must be positive")
+    for name in ("yaw_lag", "tilt_delay"):
+        if getattr(cfg, name) < 0.0:
+            raise ConfigError(f"control.toml: {name} must not be negative")
     return cfg
 
 
-def load_control_config(user_dir: str | Path | None = None) -> ControlConfig:
-    """The defaults of ``control.toml`` with the user folder's keys on top."""
+def load_control_config(user_dir: str | Path | None = None, autopilot: str | None = None) -> ControlConfig:
+    """The defaults of ``control.toml``, the ``autopilot``'s model ("ardupilot" | "px4";
+    None: the general tables alone) over them, and the user folder's general tables on
+    top (so a ``[model]`` identified on one's own vehicle wins over the shipped one)."""
     from groundstation.config import load_raw
 
-    return control_config_from_raw(load_raw(user_dir).get("control.toml", {}))
+    merged = load_raw(user_dir).get("control.toml", {})
+    user = None
+    if user_dir is not None:
+        import tomllib
+        path = Path(user_dir) / "control.toml"
+        if path.is_file():
+            user = {k: v for k, v in tomllib.loads(path.read_text(encoding="utf-8")).items()
+                    if k not in AUTOPILOT_TABLES}
+    return control_config_from_raw(merged, autopilot, user)
 
 
 # ---------------------------------------------------------------------------
@@ -178,20 +222,30 @@ def first_order_axis_expm(T: float, tau: float, k: float) -> tuple[np.ndarray, n
     return E[:2, :2], E[:2, 2:]
 
 
-def translation_model(T: float, tau: float, k: float, course: float) -> tuple[np.ndarray, np.ndarray]:
-    """Horizontal model, state [x, vx, y, vy] (world ENU), input u_b = (a_fwd, a_left) in the
-    body: (F 4x4, B_k 4x2) with B_k = B0 (x) R(course) (the time-variant input matrix)."""
-    A, B0 = first_order_axis(T, tau, k)
+def tilt_axis(T: float, tau: float, k: float, tau_tilt: float) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH of one horizontal axis with the autopilot's tilt lag, state (x m, v m/s, a m/s^2),
+    input u (the commanded tilt acceleration, m/s^2): x' = v, v' = a - v/tau,
+    a' = (k u - a)/tau_tilt. (A 3x3, B 3x1), by expm of the augmented matrix."""
+    M = np.zeros((4, 4))
+    M[0, 1] = 1.0
+    M[1, 1] = -1.0 / tau
+    M[1, 2] = 1.0
+    M[2, 2] = -1.0 / tau_tilt
+    M[2, 3] = k / tau_tilt
+    E = expm(M * T)
+    return E[:3, :3], E[:3, 3:]
+
+
+def translation_model(T: float, tau: float, k: float, course: float,
+                      tau_tilt: float = 0.18) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal model, state [x, vx, ax, y, vy, ay] (world ENU), input u_b = (a_fwd,
+    a_left) in the body of the sent yaw ``course`` (rad): (F 6x6, B_k 6x2) with
+    B_k = B0 (x) R(course) (the time-variant input matrix)."""
+    A, B0 = tilt_axis(T, tau, k, tau_tilt)
     F = np.kron(np.eye(2), A)
-    # state ordered by axis: rows (x, vx) use R row 0, rows (y, vy) use R row 1
+    # state ordered by axis: rows (x, vx, ax) use R row 0, rows (y, vy, ay) use R row 1
     B = np.kron(rotation(course), B0)
     return F, B
-
-
-def course_model(T: float, tau_c: float, k_c: float) -> tuple[np.ndarray, np.ndarray]:
-    """Course model, state [c, omega], input the yaw-rate command (rad/s), ZOH-exact:
-    omega' = (k_c u - omega)/tau_c, c' = omega (the same structure as one translation axis)."""
-    return first_order_axis(T, tau_c, k_c / tau_c)
 
 
 def vertical_model(T: float, tau_z: float, k_z: float) -> tuple[np.ndarray, np.ndarray]:
