@@ -84,7 +84,9 @@ def ap_flying(alt=3.0, **kw):
     r.run(1.2)
     assert r.ack(176, 1, 20) == 0
     assert r.ack(400, 1) == 0
-    r.run(10.0, lambda: r.setpoint(1.0 if r.z < alt else 0.5))
+    # climb rate proportional to the height error: the climb is acceleration-limited (WPNAV_ACCEL_Z
+    # 1 m/s^2 as recorded), so full climb until the height is reached would overshoot it by metres
+    r.run(10.0, lambda: r.setpoint(0.5 + max(-0.2, min(0.5, 0.4 * (alt - r.z)))))
     r.run(2.0, lambda: r.setpoint(0.5))
     assert r.ap.flying
     return r
@@ -503,8 +505,11 @@ def test_px4_offboard_sequence_and_real_thrust():
     assert r.vz < -0.5
 
 
-def test_px4_setpoint_loss_failsafe_rtl_land_disarm():
-    r = px4_offboard_armed(RTL_RETURN_ALT=4.0)
+def test_px4_setpoint_loss_failsafe_lands_in_place_and_disarms():
+    """As recorded on PX4 SIH (tests/data/autopilot/px4-sih, "Setpoint loss"): with no RC
+    (COM_OBL_RC_ACT 0) the offboard loss lands in place (AUTO.LAND), no RTL climb; after
+    "Disarmed by landing" the heartbeat shows OFFBOARD again."""
+    r = px4_offboard_armed()
     r.run(2.0, px4_stream(r, 0.7), every=0.02)
     r.run(2.0, lambda: r.setpoint(0.52, pitch=math.radians(-10)), every=0.02)
     r.sent.clear()
@@ -513,14 +518,15 @@ def test_px4_setpoint_loss_failsafe_rtl_land_disarm():
     r.run(0.3)
     assert "Failsafe activated" in r.texts()
     hb = r.ap.heartbeat()
-    assert hb.custom_mode == 0x05040000 and hb.system_status == 5
-    r.run(5.0)
-    assert r.z > 3.5  # climbed to the return altitude
-    r.run(60.0)
+    assert hb.custom_mode == PX4_LAND and hb.system_status == 5
+    z0, xy0 = r.z, r.ap.state.position[:2]
+    r.run(1.0)
+    assert r.z < z0  # descends at once, never climbs
+    r.run(30.0)
     x, y, z = r.ap.state.position
-    assert math.hypot(x - HOME[0], y - HOME[1]) < 0.5 and z == 0.0
+    assert z == 0.0 and math.hypot(x - xy0[0], y - xy0[1]) < 3.0  # in place (it was still moving)
     assert "Landing detected" in r.texts() and "Disarmed by landing" in r.texts()
-    assert not r.ap.armed
+    assert not r.ap.armed and r.ap.custom_mode == PX4_OFFBOARD
 
 
 def test_px4_nav_land():

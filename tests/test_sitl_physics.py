@@ -6,6 +6,7 @@ from dataclasses import replace
 import pytest
 
 from fakes.sitl.physics import G, Demand, PhysicsParams, Quad, QuadState
+from groundstation import frames
 
 DT = 0.004
 QUIET = PhysicsParams(noise_pos=0.0, noise_vel=0.0, noise_att=0.0)
@@ -108,29 +109,69 @@ def test_wind_pushes_downwind():
     assert q.state.velocity[1] > 1.5
 
 
-def test_attitude_lag_is_second_order():
-    zeta, fn = 0.5, 3.0
-    p = replace(QUIET, att_damping=zeta, att_freq_hz=fn, max_rate=100.0)
+def t_cross(values, frac, target):
+    """Time (s) the series first reaches ``frac`` of ``target``."""
+    return next(i + 1 for i, v in enumerate(values) if v >= frac * target) * DT
+
+
+def test_tilt_is_first_order_plus_dead_time():
+    """The thrust vector follows the target FOPDT (recorded ArduCopter: delay 0.03-0.05 s, tau 0.14 s)."""
+    p = replace(QUIET, tilt_delay=0.04, tilt_tau=0.14)
     q = airborne(p)
     target = math.radians(10.0)
     rolls = [s.roll for s in fly(q, Demand(roll=target, throttle=p.hover_throttle), 2.0)]
-    # starts with zero slope (not a first-order jump): after 1 step, ~ (wn dt)^2 of the step
-    assert rolls[0] < 0.01 * target
-    overshoot = max(rolls) / target - 1.0
-    expected = math.exp(-math.pi * zeta / math.sqrt(1 - zeta * zeta))  # 16.3 %
-    assert overshoot == pytest.approx(expected, abs=0.03)
-    # peak time pi / (wn sqrt(1 - zeta^2))
-    t_peak = (rolls.index(max(rolls)) + 1) * DT
-    assert t_peak == pytest.approx(math.pi / (2 * math.pi * fn * math.sqrt(1 - zeta * zeta)), rel=0.05)
-    assert rolls[-1] == pytest.approx(target, abs=1e-3)
+    assert max(abs(r) for r in rolls[:int(0.04 / DT) - 1]) == 0.0  # nothing within the dead time
+    assert t_cross(rolls, 0.632, target) == pytest.approx(0.04 + 0.14, abs=2 * DT)
+    assert max(rolls) <= target + 1e-9  # first order: no overshoot
+    # the knob multiplies the time constant
+    q2 = airborne(replace(p, tilt_tau_scale=2.0))
+    rolls2 = [s.roll for s in fly(q2, Demand(roll=target, throttle=p.hover_throttle), 2.0)]
+    assert t_cross(rolls2, 0.632, target) == pytest.approx(0.04 + 0.28, abs=2 * DT)
 
 
-def test_rate_and_tilt_limits():
-    p = replace(QUIET, max_rate=math.radians(90.0), max_tilt=math.radians(20.0))
+def test_thrust_follows_the_target_yaw_not_the_actual_one():
+    """Roll/pitch are about the *target* yaw: asked to face north rolled right, the thrust
+    points east at once (with the tilt lag) although the nose is still turning."""
+    q = airborne(yaw=0.0)
+    d = Demand(roll=math.radians(10.0), yaw=math.pi / 2, throttle=QUIET.hover_throttle / math.cos(math.radians(10)))
+    states = fly(q, d, 0.6)
+    s = states[-1]
+    assert abs(frames.wrap_pi(s.yaw - math.pi / 2)) > math.radians(20)  # still turning
+    up = frames.q_rotate(s.orientation, (0.0, 0.0, 1.0))
+    assert up[0] > 0.9 * math.sin(math.radians(10.0)) and abs(up[1]) < 0.02 * up[0]  # east, as the target
+    assert s.velocity[0] > 0.0 and abs(s.velocity[1]) < 0.05 * s.velocity[0]
+
+
+def test_yaw_lag_scale_slows_the_yaw_response():
+    def t63(scale):
+        q = airborne(replace(QUIET, yaw_lag_scale=scale))
+        yaws = [s.yaw for s in fly(q, Demand(yaw=math.radians(45.0), throttle=QUIET.hover_throttle), 4.0 * scale)]
+        return t_cross(yaws, 0.632, math.radians(45.0))
+
+    assert t63(2.0) == pytest.approx(2.0 * t63(1.0), rel=0.03)
+
+
+def test_yaw_sign_mirrors_heading_and_thrust():
+    p = replace(QUIET, yaw_sign=-1)
+    q = airborne(p, yaw=math.pi / 2)  # facing north (NED yaw 0): the mirror of north is north
+    # asked NED yaw +30 deg (ENU 60 deg), it turns to NED -30 (ENU 120 deg)
+    fly(q, Demand(yaw=math.radians(60.0), throttle=p.hover_throttle), 4.0)
+    assert math.degrees(q.state.yaw) == pytest.approx(120.0, abs=1.0)
+    # asked to roll right facing north (thrust east) it rolls left: thrust west
+    q = airborne(p, yaw=math.pi / 2)
+    fly(q, Demand(roll=math.radians(10.0), yaw=math.pi / 2, throttle=p.hover_throttle), 1.0)
+    assert q.state.velocity[0] < -0.5
+
+
+def test_tilt_limit_and_half_turn_direction():
+    p = replace(QUIET, max_tilt=math.radians(20.0))
     q = airborne(p)
     states = fly(q, Demand(roll=1.0, throttle=p.hover_throttle), 2.0)
-    assert max(abs(s.roll_rate) for s in states) <= math.radians(90.0) + 1e-9
     assert max(abs(s.roll) for s in states) <= math.radians(20.0) + 1e-9
+    for tie, sign in ((-1, +1), (1, -1)):  # NED decreasing = ENU increasing
+        q = airborne(replace(QUIET, yaw_tie=tie), yaw=0.0)
+        states = fly(q, Demand(yaw=math.pi, throttle=QUIET.hover_throttle), 0.6)
+        assert sign * states[-1].yaw_rate > 0.5
 
 
 def test_reported_state_is_noisy_truth_is_not():

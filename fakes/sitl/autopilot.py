@@ -286,11 +286,14 @@ class Autopilot:
     def attitude_target(self, msg, now: float) -> list:
         raise NotImplementedError
 
+    yaw_rate_only_ok = False  # PX4 takes type_mask 3 (yaw rate as feed-forward); ArduCopter all or none
+
     def _parse_setpoint(self, msg, now: float) -> Setpoint | None:
         """Mask rules shared by both: None if rejected."""
         mask = msg.type_mask
         rate_bits = mask & 7
-        if rate_bits not in (0, 7):
+        partial = rate_bits == 3 and self.yaw_rate_only_ok
+        if rate_bits not in (0, 7) and not partial:
             return None
         att_used = not mask & 128
         q = tuple(float(c) for c in msg.q)
@@ -301,10 +304,11 @@ class Autopilot:
             roll, pitch, yaw = frames.attitude_from_ned_q(q)
         else:
             base = self.sp if self.sp is not None else None
-            roll, pitch, yaw = (base.roll, base.pitch, base.yaw) if base else (0.0, 0.0, self.state.yaw)
-        rates = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate) if rate_bits == 0 else (0.0, 0.0, 0.0)
+            roll, pitch, yaw = (base.roll, base.pitch, base.yaw) if base else (0.0, 0.0, self.belief_yaw())
+        rates = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate) if rate_bits == 0 else (
+            (0.0, 0.0, msg.body_yaw_rate) if partial else (0.0, 0.0, 0.0))
         return Setpoint(now, roll, pitch, yaw, frames.yaw_rate_enu_to_ned(rates[2]), float(msg.thrust), q,
-                        rate_bits == 0, att_used, rates)
+                        rate_bits == 0 or partial, att_used, rates)
 
     # --- commands ------------------------------------------------------
 
@@ -426,15 +430,22 @@ class Autopilot:
         n = math.hypot(ax, ay)
         if n > 4.0:
             ax, ay = ax * 4.0 / n, ay * 4.0 / n
-        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        yaw = self.belief_yaw()
+        c, sn = math.cos(yaw), math.sin(yaw)
         a_fwd, a_left = c * ax + sn * ay, -sn * ax + c * ay
         return math.atan(-a_left / G), math.atan(-a_fwd / G)
+
+    def belief_yaw(self) -> float:
+        """The autopilot's own heading (ENU rad): the truth, or its mirror image about north
+        with the physics knob ``yaw_sign`` -1 (what a mirrored heading sense believes)."""
+        yaw = self.state.yaw
+        return frames.wrap_pi(math.pi - yaw) if self.cfg.physics.yaw_sign < 0 else yaw
 
     def capture_hold(self) -> None:
         s = self.state
         self.hold_pos = s.position
         self.hold_alt = s.position[2]
-        self.hold_yaw = s.yaw
+        self.hold_yaw = self.belief_yaw()
 
     # --- time ----------------------------------------------------------
 
@@ -450,9 +461,9 @@ class Autopilot:
             if self.armed:
                 self.demand = self.control(dt, out)
             else:
-                self.demand = Demand(yaw=self.state.yaw)
+                self.demand = Demand(yaw=self.belief_yaw())
             if not self.armed:
-                self.demand = Demand(yaw=self.state.yaw, throttle=0.0)
+                self.demand = Demand(yaw=self.belief_yaw(), throttle=0.0)
             self.throttle_out = self.demand.throttle
             self.quad.step(self.demand, dt)
             self._land_detector(out)
@@ -624,12 +635,17 @@ class ArduCopter(Autopilot):
     default_params = {
         "SYSID_THISMAV": 1, "GUID_OPTIONS": 0, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0, "FS_GCS_TIMEOUT": 5.0,
         "WPNAV_SPEED": 500.0, "WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 150.0, "LAND_SPEED": 50.0,
-        "RTL_ALT": 1500.0, "MOT_THST_HOVER": 0.35, "ANGLE_MAX": 3000, "DISARM_DELAY": 10,
+        "RTL_ALT": 1500.0, "MOT_THST_HOVER": 0.39, "ANGLE_MAX": 3000, "DISARM_DELAY": 10, "WPNAV_ACCEL_Z": 100.0,
         "EK3_SRC1_POSXY": 3, "EK3_SRC1_VELXY": 3, "EK3_SRC1_POSZ": 1, "EK3_SRC1_VELZ": 3, "EK3_SRC1_YAW": 1,
         "VISO_TYPE": 0, "GPS1_TYPE": 1,
     }
     float_params = frozenset({"GUID_TIMEOUT", "FS_GCS_TIMEOUT", "WPNAV_SPEED", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN",
-                              "LAND_SPEED", "RTL_ALT", "MOT_THST_HOVER"})
+                              "LAND_SPEED", "RTL_ALT", "MOT_THST_HOVER", "WPNAV_ACCEL_Z"})
+    # The climb-rate demand's response, fitted to the recorded climb steps (ardupilot-copter
+    # README, "Climb-rate steps"): unit-gain second order with dead time, its acceleration
+    # limited to WPNAV_ACCEL_Z. The dead time here is the fitted 0.075 s less the motor lag
+    # the throttle then goes through.
+    VZ_DELAY_S, VZ_WN, VZ_ZETA = 0.035, 3.6, 0.59
     MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND",
              16: "POSHOLD", 17: "BRAKE", 20: "GUIDED_NOGPS", 21: "SMART_RTL"}
     GUIDED_MODES = (4, 20)
@@ -648,6 +664,8 @@ class ArduCopter(Autopilot):
         self.rtl_phase = ""
         self._landed_since_arm: float | None = None
         self.gcs_failsafe = False
+        self._az_ref = 0.0  # m/s^2, the climb reference's acceleration
+        self._vz_hist: list[tuple[float, float]] = []  # (t, climb demand): its dead time
 
     @property
     def mode_name(self) -> str:
@@ -655,6 +673,31 @@ class ArduCopter(Autopilot):
 
     def hover_estimate(self) -> float:
         return self.p("MOT_THST_HOVER")
+
+    def climb(self, vz_des: float, dt: float) -> float:
+        """Throttle (0..1) for a climb rate (m/s, up), as ArduCopter's position controller
+        answers one: the demand through a dead time and a second-order reference (VZ_*),
+        acceleration-limited to WPNAV_ACCEL_Z (cm/s^2); the throttle follows the reference with
+        its acceleration as feed-forward plus a PI on the speed error (tilt compensated)."""
+        s = self.state
+        if not self.flying and vz_des <= 0.0:
+            self.vz_int = self.vz_cmd = self._az_ref = 0.0
+            self._vz_hist.clear()
+            return 0.08
+        self._vz_hist.append((self.t, vz_des))
+        while len(self._vz_hist) > 1 and self._vz_hist[1][0] <= self.t - self.VZ_DELAY_S + 1e-12:
+            self._vz_hist.pop(0)
+        vz_in = self._vz_hist[0][1]
+        a_max = self.p("WPNAV_ACCEL_Z") / 100.0
+        jerk = self.VZ_WN ** 2 * (vz_in - self.vz_cmd) - 2.0 * self.VZ_ZETA * self.VZ_WN * self._az_ref
+        self._az_ref = _clamp(self._az_ref + jerk * dt, -a_max, a_max)
+        self.vz_cmd += self._az_ref * dt
+        hover = self.hover_estimate()
+        k = hover / G
+        err = self.vz_cmd - s.velocity[2]
+        self.vz_int = _clamp(self.vz_int + 3.0 * k * err * dt, -0.3, 0.3)
+        tilt = max(0.5, math.cos(s.roll) * math.cos(s.pitch))
+        return _clamp((hover + k * (self._az_ref + 5.0 * err) + self.vz_int) / tilt, 0.0, 1.0)
 
     def position_ok(self) -> bool:
         if not self.ready:
@@ -927,6 +970,11 @@ class PX4(Autopilot):
     default_streams = {SYS_STATUS: 1.0, EXTENDED_SYS_STATE: 1.0, BATTERY_STATUS: 0.5, ATTITUDE: 20.0,
                        LOCAL_POSITION_NED: 30.0, ATTITUDE_TARGET: 10.0, HOME_POSITION: 0.5,
                        GLOBAL_POSITION_INT: 5.0}
+    yaw_rate_only_ok = True  # type_mask 3: quaternion + body yaw rate as feed-forward
+    # Switching the setpoint type takes time on the real one (px4-sih README, yaw-rate `rate`):
+    # attitude -> body rates only: the rate setpoint reaches the commanded rate 0.48-0.50 s
+    # after the first rate message; back to attitude it keeps the rates another 0.15-0.46 s.
+    TO_RATES_S, TO_ATTITUDE_S = 0.5, 0.3
 
     def __init__(self, cfg: AutopilotConfig) -> None:
         super().__init__(cfg)
@@ -938,6 +986,8 @@ class PX4(Autopilot):
         self.takeoff_alt = 0.0
         self.rtl_phase = ""
         self._disarm_at: float | None = None
+        self._switch: list | None = None  # [effective at (s), rates only?, latest Setpoint of the new type]
+        self._fs_return: int | None = None  # the mode the heartbeat shows again after a failsafe disarm
 
     @property
     def mode_name(self) -> str:
@@ -998,6 +1048,16 @@ class PX4(Autopilot):
         if self._sp_last is None or now - self._sp_last >= 0.5:
             self._sp_run_start = now
         self._sp_last = now
+        rates_only = sp.rates_used and not sp.attitude_used
+        cur = self.sp
+        if cur is not None and self.armed and rates_only != (cur.rates_used and not cur.attitude_used):
+            # The other setpoint type: effective only after the switch time (see TO_RATES_S).
+            if self._switch is None or self._switch[1] != rates_only:
+                self._switch = [now + (self.TO_RATES_S if rates_only else self.TO_ATTITUDE_S), rates_only, sp]
+            else:
+                self._switch[2] = sp
+            return []
+        self._switch = None
         self.sp = sp
         return []
 
@@ -1088,6 +1148,8 @@ class PX4(Autopilot):
         s, mode = self.state, self.custom_mode
         up, dn = self.p("MPC_Z_VEL_MAX_UP"), self.p("MPC_Z_VEL_MAX_DN")
         if mode == PX4_OFFBOARD:
+            if self._switch is not None and self.t >= self._switch[0]:
+                self.sp, self._switch = self._switch[2], None
             sp = self.sp
             if sp is None or self._sp_last is None or self.t - self._sp_last > self.p("COM_OF_LOSS_T"):
                 self._failsafe(out)
@@ -1136,10 +1198,14 @@ class PX4(Autopilot):
         return Demand(roll, pitch, self.hold_yaw, 0.0, self.climb(-self.p("MPC_LAND_SPEED") if self.flying else 0.0, dt))
 
     def _failsafe(self, out: list) -> None:
+        """Offboard setpoints lost for COM_OF_LOSS_T: with no RC (COM_OBL_RC_ACT 0) the real one
+        lands in place (AUTO.LAND, px4-sih README "Setpoint loss"; no RTL, no climb)."""
         self.failsafe = True
         out.append(self.say("Failsafe activated", mav.MAV_SEVERITY_CRITICAL))
-        self._enter(PX4_RTL)
+        self._fs_return = self.custom_mode
+        self._enter(PX4_LAND)
         self.sp = None
+        self._switch = None
 
     def on_takeoff(self, out: list) -> None:
         out.append(self.say("Takeoff detected"))
@@ -1163,7 +1229,10 @@ class PX4(Autopilot):
     def _do_disarm(self) -> None:
         super()._do_disarm()
         self._disarm_at = None
-        self.failsafe = False  # the mode stays what it was (AUTO.RTL after a failsafe landing)
+        if self.failsafe and self._fs_return is not None:
+            self.custom_mode = self._fs_return  # the heartbeat shows OFFBOARD again after the landing
+        self._fs_return = None
+        self.failsafe = False
 
 
 def make_autopilot(kind: str, cfg: AutopilotConfig) -> Autopilot:

@@ -14,17 +14,20 @@ from typing import Any, Mapping
 from groundstation.config import ConfigError, load_raw
 
 from .autopilot import AutopilotConfig
-from .physics import PhysicsParams
+from .physics import YAW_MODELS, PhysicsParams
 
 FILE = "sitl.toml"
 PERSONALITIES = ("ardupilot", "px4")
 
-# kind: "num" any finite, "pos" > 0, "nonneg" >= 0, "prob" in [0, 1), "bool", "vec3", "int"
+# kind: "num" any finite, "pos" > 0, "nonneg" >= 0, "prob" in [0, 1), "bool", "vec3", "int", "sign" (+1 or -1),
+# "yaw_model" (one of physics.YAW_MODELS)
 SCHEMA: dict[str, dict[str, str]] = {
     "sitl": {"home": "vec3", "home_heading_deg": "num", "origin_lat_lon_alt": "vec3", "physics_rate_hz": "pos",
              "gimbal": "bool", "camera": "bool", "gimbal_rate_dps": "pos", "land_detect_s": "nonneg"},
-    "physics": {"mass_kg": "pos", "hover_throttle": "unit", "att_freq_hz": "pos", "att_damping": "pos",
-                "yaw_freq_hz": "pos", "max_tilt_deg": "pos", "max_rate_dps": "pos", "max_yaw_rate_dps": "pos",
+    "physics": {"mass_kg": "pos", "hover_throttle": "unit", "max_tilt_deg": "pos", "tilt_delay_s": "nonneg",
+                "tilt_tau_s": "pos", "tilt_tau_scale": "pos", "yaw_model": "yaw_model", "yaw_delay_s": "nonneg",
+                "yaw_kp": "pos", "yaw_rate_max_dps": "nonneg", "yaw_accel_max_dps2": "pos", "yaw_tr_s": "pos",
+                "yaw_wr": "pos", "yaw_zr": "pos", "yaw_tie": "sign", "yaw_lag_scale": "pos", "yaw_sign": "sign",
                 "motor_tau_s": "pos", "drag_lin": "nonneg", "drag_quad": "nonneg", "ground_friction": "nonneg"},
     "noise": {"position_m": "nonneg", "velocity_mps": "nonneg", "attitude_deg": "nonneg"},
     "wind": {"mean_mps": "vec3", "gust_std_mps": "nonneg", "gust_tau_s": "pos"},
@@ -33,7 +36,7 @@ SCHEMA: dict[str, dict[str, str]] = {
                 "hover_current_a": "nonneg"},
 }
 PERSONALITY_KEYS = {"ready_delay_s": "nonneg", "wait_for_client": "bool", "extnav_settle_s": "nonneg",
-                    "extnav_requires_origin": "bool", "commander_delay_s": "nonneg"}
+                    "extnav_requires_origin": "bool", "commander_delay_s": "nonneg", "land_detect_s": "nonneg"}
 PARAM_NAME = re.compile(r"^[A-Z][A-Z0-9_]{0,15}$")
 
 
@@ -56,6 +59,14 @@ def _check(value: Any, kind: str, where: str) -> Any:
         if not isinstance(value, list) or len(value) != 3:
             raise ConfigError(f"{where}: must be [x, y, z], got {value!r}")
         return tuple(_check(v, "num", where) for v in value)
+    if kind == "sign":
+        if isinstance(value, bool) or value not in (1, -1):
+            raise ConfigError(f"{where}: must be 1 or -1, got {value!r}")
+        return int(value)
+    if kind == "yaw_model":
+        if value not in YAW_MODELS:
+            raise ConfigError(f"{where}: must be one of {', '.join(map(repr, YAW_MODELS))}, got {value!r}")
+        return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
             raise ConfigError(f"{where}: must be a positive whole number, got {value!r}")
@@ -177,10 +188,13 @@ def load_settings(personality: str, config_dir: str | Path | None = None, overri
     phys.update(v[personality]["physics"])
     noise, wind, bat = v["noise"], v["wind"], v["battery"]
     pp = PhysicsParams(
-        mass=phys["mass_kg"], hover_throttle=phys["hover_throttle"], att_freq_hz=phys["att_freq_hz"],
-        att_damping=phys["att_damping"], max_tilt=math.radians(phys["max_tilt_deg"]),
-        max_rate=math.radians(phys["max_rate_dps"]), max_yaw_rate=math.radians(phys["max_yaw_rate_dps"]),
-        yaw_freq_hz=phys["yaw_freq_hz"], motor_tau=phys["motor_tau_s"], drag_lin=phys["drag_lin"],
+        mass=phys["mass_kg"], hover_throttle=phys["hover_throttle"], max_tilt=math.radians(phys["max_tilt_deg"]),
+        tilt_delay=phys["tilt_delay_s"], tilt_tau=phys["tilt_tau_s"], tilt_tau_scale=phys["tilt_tau_scale"],
+        yaw_model=phys["yaw_model"], yaw_delay=phys["yaw_delay_s"], yaw_kp=phys["yaw_kp"],
+        yaw_rate_max=math.radians(phys["yaw_rate_max_dps"]), yaw_accel_max=math.radians(phys["yaw_accel_max_dps2"]),
+        yaw_tr=phys["yaw_tr_s"], yaw_wr=phys["yaw_wr"], yaw_zr=phys["yaw_zr"], yaw_tie=phys["yaw_tie"],
+        yaw_lag_scale=phys["yaw_lag_scale"], yaw_sign=phys["yaw_sign"],
+        motor_tau=phys["motor_tau_s"], drag_lin=phys["drag_lin"],
         drag_quad=phys["drag_quad"], ground_friction=phys["ground_friction"], wind_mean=wind["mean_mps"],
         gust_std=wind["gust_std_mps"], gust_tau=wind["gust_tau_s"], noise_pos=noise["position_m"],
         noise_vel=noise["velocity_mps"], noise_att=math.radians(noise["attitude_deg"]),
@@ -193,7 +207,7 @@ def load_settings(personality: str, config_dir: str | Path | None = None, overri
         physics=pp, params=dict(p["params"]), ready_delay_s=p["ready_delay_s"], home=s["home"],
         home_yaw=math.radians(s["home_heading_deg"]), origin_lat_lon_alt=s["origin_lat_lon_alt"],
         physics_rate_hz=s["physics_rate_hz"], seed=seed, sysid=sysid, gimbal=s["gimbal"], camera=s["camera"],
-        gimbal_rate=math.radians(s["gimbal_rate_dps"]), land_detect_s=s["land_detect_s"],
+        gimbal_rate=math.radians(s["gimbal_rate_dps"]), land_detect_s=p.get("land_detect_s", s["land_detect_s"]),
         extnav_settle_s=p.get("extnav_settle_s", base.extnav_settle_s),
         extnav_requires_origin=p.get("extnav_requires_origin", base.extnav_requires_origin),
         commander_delay_s=p.get("commander_delay_s", base.commander_delay_s))
