@@ -181,10 +181,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                        description="Report the autopilot, check the parameters that matter, measure the link; "
                                    "arms only with --arm and a typed confirmation.")
     _delegate(p, "drivers.bench", command == "bench")
-    p = sub.add_parser("identify", help="fit the control model's time constants and gains from a step-test log",
-                       description="Read a flight log of step responses, fit tau/k per axis, and write them "
-                                   "to the vehicle's control config.")
-    _delegate(p, "groundstation.control.identify", command == "identify")
+    p = sub.add_parser("identify", help="fit the control model from step tests: a recording of a real autopilot, or a flight log",
+                       description="Fit the model (tilt lag, drag, yaw lag, climb or hover thrust) with 1-sigma and residual, refuse "
+                                   "what the data do not determine, write the rest to control.toml.")
+    _delegate(p, "groundstation.identify", command == "identify")
     p = sub.add_parser("fly", help="fly real (or SITL) drones: mocap in, setpoints out, PSL at a prompt",
                        description="The ground station: one fixed-rate loop per drone from mocap poses to "
                                    "MAVLink setpoints, directed by PSL sentences.")
