@@ -139,9 +139,9 @@ def test_px4_offboard_sequence_over_udp_out():
             g.wait(lambda: (g.last["HEARTBEAT"].custom_mode >> 16) & 0xFF == 6, 2, stream)
         assert g.command(400, 1, every=stream) == [0]
         assert g.wait(lambda: "Takeoff detected" in g.texts, 3, lambda: g.attitude_target(0.0, 0.0, yaw, 0.7))
-        # setpoints stop: failsafe to AUTO.RTL after COM_OF_LOSS_T
+        # setpoints stop: failsafe to AUTO.LAND after COM_OF_LOSS_T (as recorded on PX4 SIH, no RC)
         assert g.wait(lambda: "Failsafe activated" in g.texts, 2)
-        assert g.wait(lambda: g.last["HEARTBEAT"].custom_mode == 0x05040000
+        assert g.wait(lambda: g.last["HEARTBEAT"].custom_mode == 0x06040000
                       and g.last["HEARTBEAT"].system_status == 5, 2)
         # replies arrive on the out socket too: a truncated datagram is counted, not fatal
         bad = sitl.stats["bad_packets"]
