@@ -50,6 +50,147 @@ def clearance_warnings(arena: ArenaConfig, position: Vec, actors: Mapping[str, V
     return out
 
 
+def geofence_excess(arena: ArenaConfig, position: Vec) -> tuple[float, str]:
+    """How far (m) ``position`` is past the geofence, and which wall (e.g. "x max
+    3.50 m"); (0.0, "") inside it. The largest excess of the six walls."""
+    lo, hi = geofence_bounds(arena)
+    worst, wall = 0.0, ""
+    for k, axis in enumerate("xyz"):
+        for excess, side, bound in ((lo[k] - position[k], "min", lo[k]), (position[k] - hi[k], "max", hi[k])):
+            if excess > worst:
+                worst, wall = excess, f"{axis} {side} {bound:.2f} m"
+    return worst, wall
+
+
+def braking_distance(speed: float, cfg: "SafetyConfig") -> float:
+    """How far (m) a drone at ``speed`` (m/s) travels before it stands: the reaction
+    ``brake_reaction`` (s) at that speed, then a constant ``brake_accel`` (m/s^2)."""
+    return speed * cfg.brake_reaction + speed * speed / (2.0 * cfg.brake_accel)
+
+
+def _segment_distance(a: Vec, b: Vec, point: Vec) -> float:
+    """Closest distance (m) from ``point`` to the segment a-b."""
+    ab = tuple(b[k] - a[k] for k in range(3))
+    ap = tuple(point[k] - a[k] for k in range(3))
+    n2 = sum(c * c for c in ab)
+    u = 0.0 if n2 <= 0.0 else max(0.0, min(1.0, sum(ab[k] * ap[k] for k in range(3)) / n2))
+    return math.dist(point, tuple(a[k] + u * ab[k] for k in range(3)))
+
+
+@dataclass(frozen=True)
+class BrakeConflict:
+    """Why the drone must brake: ``what`` it would reach ("'A'" or "the geofence (x max
+    3.50 m)"), ``distance`` (m) its braking path comes to an actor's eye point, or how far
+    past the geofence it ends (m), ``now`` (m) the same measure at the drone's position,
+    ``speed`` (m/s)."""
+
+    what: str
+    distance: float
+    now: float
+    speed: float
+    actor: bool
+
+    def message(self, radius: float) -> str:
+        if self.actor:
+            return (f"braking: at {self.speed:.2f} m/s the drone would stop {self.distance:.2f} m from "
+                    f"{self.what}'s eye point, inside the {radius:.2f} m safety radius (now {self.now:.2f} m away)")
+        return (f"braking: at {self.speed:.2f} m/s the drone would stop {self.distance:.2f} m past "
+                f"{self.what} (now {self.now:+.2f} m past it)")
+
+
+def braking_track(position: Vec, velocity: Vec, cfg: "SafetyConfig", samples: int = 16) -> list[tuple[float, Vec]]:
+    """The drone's braking path as (time (s), position (m)) samples from now until it
+    stands: ``brake_reaction`` at ``velocity`` (m/s), then a constant ``brake_accel``
+    against it."""
+    speed = math.sqrt(sum(v * v for v in velocity))
+    if not speed > 0.0:
+        return [(0.0, position)]
+    t_stop = cfg.brake_reaction + speed / cfg.brake_accel
+    out = []
+    for k in range(samples + 1):
+        tau = t_stop * k / samples
+        late = max(0.0, tau - cfg.brake_reaction)
+        s_ = speed * min(tau, cfg.brake_reaction) + speed * late - 0.5 * cfg.brake_accel * late * late
+        out.append((tau, tuple(position[j] + velocity[j] / speed * s_ for j in range(3))))
+    return out
+
+
+def brake_conflict(position: Vec, velocity: Vec, actors: Mapping[str, Vec], cfg: "SafetyConfig",
+                   arena: ArenaConfig | None, radius: float,
+                   actor_velocities: Mapping[str, Vec] | None = None) -> BrakeConflict | None:
+    """The first thing the drone's braking path reaches, or None.
+
+    The path (:func:`braking_track`): from ``position`` (m) along ``velocity`` (m/s) until
+    the drone stands. Against each actor's eye point (``actors``, m) moving on at its
+    tracked velocity (``actor_velocities``, m/s) while the drone brakes, but only with the
+    part of that velocity that takes the actor away from the drone: an actor walking
+    towards the drone is the navigator's to avoid (braking in place would not help), one
+    walking away in front of a following drone is no threat. The path enters the actor's
+    sphere of ``radius`` (m) when it comes closer than ``radius`` and closer than the drone
+    is now (by more than APPROACH_EPS, so a drone inside because the actor walked up to it
+    is not frozen there). It leaves the geofence when its end is more than
+    ``brake_geofence_margin`` past a wall and further out than the drone is now. The
+    closest actor comes first, then the geofence."""
+    speed = math.sqrt(sum(v * v for v in velocity))
+    if not (math.isfinite(speed) and all(math.isfinite(c) for c in position)):
+        return None
+    track = braking_track(position, velocity, cfg)
+    end = track[-1][1]
+    found: list[tuple[float, BrakeConflict]] = []
+    for name, eye in sorted(actors.items()):
+        if not all(math.isfinite(c) for c in eye):
+            continue
+        now = math.dist(position, eye)
+        va = tuple((actor_velocities or {}).get(name, (0.0, 0.0, 0.0)))
+        if not all(math.isfinite(c) for c in va):
+            va = (0.0, 0.0, 0.0)
+        if now > 1e-9:
+            n = tuple((position[k] - eye[k]) / now for k in range(3))
+            toward = sum(va[k] * n[k] for k in range(3))
+            if toward > 0.0:
+                va = tuple(va[k] - toward * n[k] for k in range(3))
+        rel = [tuple(p[k] - eye[k] - va[k] * tau for k in range(3)) for tau, p in track]
+        closest = min(_segment_distance(a, b, (0.0, 0.0, 0.0)) for a, b in zip(rel, rel[1:])) \
+            if len(rel) > 1 else now
+        if closest < radius and (now >= radius or now - closest > APPROACH_EPS):
+            found.append((closest, BrakeConflict(repr(name), closest, now, speed, True)))
+    if found:
+        return min(found, key=lambda f: f[0])[1]
+    if arena is not None:
+        excess, wall = geofence_excess(arena, end)
+        now, _ = geofence_excess(arena, position)
+        if excess > cfg.brake_geofence_margin and excess > now:
+            lo, hi = geofence_bounds(arena)
+            # the same wall's signed excess at the drone now (negative: inside)
+            axis, side = "xyz".index(wall[0]), wall.split()[1]
+            signed = (lo[axis] - position[axis]) if side == "min" else (position[axis] - hi[axis])
+            return BrakeConflict(f"the geofence ({wall})", excess, signed, speed, False)
+    return None
+
+
+def brake_attitude(velocity: Vec, heading: float, cfg: "SafetyConfig", g: float = 9.80665
+                   ) -> tuple[float, float]:
+    """(roll, pitch) (rad, aviation: roll right-side-down, pitch nose-up) of a level-height
+    braking command: the horizontal deceleration min(brake_accel, brake_gain |v|) (m/s^2)
+    against the horizontal ``velocity`` (m/s), in the frame of the drone's measured
+    ``heading`` (rad, ENU), pitch = atan(-a_forward / g), roll = atan(-a_left / g) (the
+    controller's convention, groundstation/control/feedback.py). Zero at rest."""
+    vx, vy = velocity[0], velocity[1]
+    speed = math.hypot(vx, vy)
+    if not (speed > 0.0 and math.isfinite(speed) and math.isfinite(heading)):
+        return 0.0, 0.0
+    a = min(cfg.brake_accel, cfg.brake_gain * speed)
+    ax, ay = -vx / speed * a, -vy / speed * a
+    c, s_ = math.cos(heading), math.sin(heading)
+    fwd, left = c * ax + s_ * ay, -s_ * ax + c * ay
+    return math.atan(-left / g), math.atan(-fwd / g)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+
 # ---------------------------------------------------------------------------
 # The supervisor: what the drone may do this tick, given what is known of it
 # ---------------------------------------------------------------------------
@@ -75,14 +216,42 @@ def clearance_warnings(arena: ArenaConfig, position: Vec, actors: Mapping[str, V
 # * the autopilot link lost -> "stop-streaming" (nothing can reach the vehicle; the
 #   event says what its own failsafe does); the link back while airborne -> "land".
 # * the drone outside the geofence by more than geofence_tolerance -> "land".
+# * the DRONE (not its setpoint) about to reach an actor or a wall: from its measured
+#   position and velocity (the tracker's mocap velocity) its braking path, reaction
+#   |v| brake_reaction plus stopping distance |v|^2 / (2 brake_accel), along the velocity;
+#   that path entering an actor's safety radius (a sphere about the actor's eye point,
+#   the navigator's convention) or ending more than brake_geofence_margin past the
+#   geofence -> "brake" (the runtime commands a deceleration opposing the velocity,
+#   whatever the controller asks). Slower than brake_release_speed with the path clear ->
+#   "fly" again; still braking after brake_land_timeout -> "land".
+# * the controller diverging: the drone's heading more than divergence_yaw_deg from the
+#   setpoint's course, or the drone more than divergence_distance from the setpoint and
+#   not closing in, for divergence_time -> "brake" (stop, level); not back within both
+#   bounds after divergence_recover more -> "land".
 # "fly" means no override: the planner's and the operator's commands go through.
 
-ACTIONS = ("fly", "hold", "land", "stop-streaming")
+ACTIONS = ("fly", "hold", "brake", "land", "stop-streaming")
 
 #: [safety] keys of arena.toml read here (actor_radius belongs to ArenaConfig)
 _SAFETY_KEYS = ("actor_radius", "mocap_hold_timeout", "mocap_land_timeout", "mocap_resume",
                 "frozen_frames", "failure_land_timeout", "low_battery", "battery_warning",
-                "takeoff_mocap_max_age", "takeoff_min_battery", "geofence_tolerance")
+                "takeoff_mocap_max_age", "takeoff_min_battery", "geofence_tolerance",
+                "brake_accel", "brake_reaction", "brake_geofence_margin", "brake_release_speed",
+                "brake_land_timeout", "brake_gain", "divergence_yaw_deg", "divergence_distance",
+                "divergence_time", "divergence_recover")
+
+#: keys that may be zero (the rest must be positive)
+_ZERO_OK = ("geofence_tolerance", "brake_reaction", "brake_geofence_margin")
+
+#: a path that gets less than this much closer to an actor than the drone already is
+#: does not count as entering (m): a hovering drone's mocap velocity noise (~0.02 m/s)
+#: draws a path of a few millimetres, and one already inside the radius because the
+#: actor walked up to it is pushed out by the navigator, not braked in place.
+APPROACH_EPS = 0.02
+#: how much more than at the crossing of its bound an error must be to count as growing
+#: (m, rad): the mocap's own noise is well below these.
+GROWTH_EPS_M = 0.02
+GROWTH_EPS_RAD = math.radians(2.0)
 
 
 @dataclass(frozen=True)
@@ -99,6 +268,28 @@ class SafetyConfig:
     takeoff_mocap_max_age: float = 0.15
     takeoff_min_battery: float = 0.3
     geofence_tolerance: float = 0.3
+    #: m/s^2: the deceleration a braking small indoor drone is counted on for (about 12
+    #: degrees of tilt); the runtime's braking command asks for it
+    brake_accel: float = 2.0
+    #: s: from the measurement to the deceleration (a tick, the link, the attitude loop)
+    brake_reaction: float = 0.25
+    #: m: the braking path may end at most this far past the geofence (the landing rule
+    #: allows geofence_tolerance; this keeps a drone gliding along the fence flying)
+    brake_geofence_margin: float = 0.15
+    #: m/s: braking ends once the drone is slower than this and its path is clear
+    brake_release_speed: float = 0.1
+    #: s: still braking after this long (it does not stop, or the path never clears): land
+    brake_land_timeout: float = 3.0
+    #: 1/s: the braking command's deceleration is min(brake_accel, brake_gain |v|)
+    brake_gain: float = 4.0
+    #: deg: the drone's heading this far from the setpoint's course counts as diverging
+    divergence_yaw_deg: float = 45.0
+    #: m: the drone this far from its setpoint, and not closing in, counts as diverging
+    divergence_distance: float = 1.0
+    #: s: diverging this long: brake to a stop and hold level
+    divergence_time: float = 1.5
+    #: s: not back within both bounds this long after that: land
+    divergence_recover: float = 2.0
 
 
 def safety_config(raw: Mapping[str, Any] | None, where: str = "arena.toml") -> SafetyConfig:
@@ -122,10 +313,13 @@ def safety_config(raw: Mapping[str, Any] | None, where: str = "arena.toml") -> S
                 raise ConfigError(f"{w}: must be a fraction within [0, 1], got {value!r}")
             kw[key] = v
         else:
-            kw[key] = number(value, w, positive=key != "geofence_tolerance")
+            kw[key] = number(value, w, positive=key not in _ZERO_OK)
             if kw[key] < 0:
                 raise ConfigError(f"{w}: must not be negative, got {value!r}")
     cfg = SafetyConfig(**kw)
+    if not cfg.divergence_yaw_deg < 180.0:
+        raise ConfigError(f"{where}: safety.divergence_yaw_deg must be below 180 (a heading error never "
+                          f"exceeds it), got {cfg.divergence_yaw_deg}")
     if cfg.mocap_land_timeout <= cfg.mocap_hold_timeout:
         raise ConfigError(f"{where}: safety.mocap_land_timeout ({cfg.mocap_land_timeout}) must be "
                           f"longer than safety.mocap_hold_timeout ({cfg.mocap_hold_timeout})")
@@ -147,6 +341,12 @@ class SupervisorInputs:
     ``failure`` the planner's or controller's one-line error this tick, or None;
     ``autopilot`` "ardupilot" | "px4" | "" and ``autopilot_params`` (name -> value, as
     read from it) for the link-loss report; ``position`` (m) for the geofence.
+
+    For the braking and divergence rules: ``velocity`` (m/s, world ENU) the tracker's
+    velocity of the drone (None: not known, the rules wait); ``actors`` name -> eye
+    point (m) of every actor, ``actor_velocities`` name -> tracked velocity (m/s); ``setpoint`` (m) and ``course`` (rad, ENU) what the
+    controller was last asked to track, None while no setpoint is flown (hold, take-off
+    before the first one).
     """
 
     mocap_age: float | None
@@ -160,6 +360,11 @@ class SupervisorInputs:
     autopilot: str = ""
     autopilot_params: Mapping[str, float] = field(default_factory=dict)
     position: Vec | None = None
+    velocity: Vec | None = None
+    actors: Mapping[str, Vec] = field(default_factory=dict)
+    actor_velocities: Mapping[str, Vec] = field(default_factory=dict)
+    setpoint: Vec | None = None
+    course: float | None = None
 
 
 @dataclass(frozen=True)
@@ -205,6 +410,12 @@ class SupervisorState:
     failing_since: float | None = None
     link_lost_at: float | None = None
     battery_warned: bool = False
+    #: divergence: since when (s) each error has been above its bound, and its value then
+    #: (m, rad); None while within it
+    yaw_since: float | None = None
+    yaw_at: float = 0.0
+    track_since: float | None = None
+    track_at: float = 0.0
 
 
 _PX4_OBL_ACTIONS = {0: "Position", 1: "Altitude", 2: "Stabilized", 3: "Return", 4: "Land", 5: "Hold",
@@ -276,8 +487,105 @@ def _enter(s: SupervisorState, state: str, reason: str, t: float, events: list[S
            level: str, message: str) -> SupervisorState:
     if s.state != state or s.reason != reason:
         events.append(SafetyEvent(level, message))
-        s = replace(s, state=state, reason=reason, since=t)
+        # any change of state restarts the divergence watch: it times only flying ticks
+        s = replace(s, state=state, reason=reason, since=t, yaw_since=None, track_since=None)
     return s
+
+
+def _errors(i: SupervisorInputs) -> tuple[float | None, float | None]:
+    """(heading error (rad) from the setpoint's course, distance (m) from the setpoint),
+    None where not known."""
+    yaw = track = None
+    if i.pose is not None and i.course is not None and math.isfinite(i.course):
+        h = i.pose.heading
+        if math.isfinite(h):
+            yaw = abs(_wrap(h - i.course))
+    if i.position is not None and i.setpoint is not None:
+        d = math.dist(i.position, i.setpoint)
+        if math.isfinite(d):
+            track = d
+    return yaw, track
+
+
+def _above(since: float | None, at: float, err: float | None, bound: float, t: float
+           ) -> tuple[float | None, float]:
+    """The divergence timer of one error: (since when above ``bound``, its value then)."""
+    if err is None or err <= bound:
+        return None, 0.0
+    return (t, err) if since is None else (since, at)
+
+
+def _describe_errors(yaw: float | None, track: float | None) -> str:
+    parts = []
+    if yaw is not None:
+        parts.append(f"heading {math.degrees(yaw):.0f} deg off the setpoint's course")
+    if track is not None:
+        parts.append(f"{track:.2f} m from the setpoint")
+    return ", ".join(parts) or "errors unknown"
+
+
+def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyConfig,
+                 arena: ArenaConfig | None, ev: list[SafetyEvent]) -> tuple[SupervisorState, Decision | None]:
+    """The braking-path and divergence rules for an airborne drone with good mocap: the
+    new state, and a Decision when they override the controller (None: they do not)."""
+    radius = arena.actor_radius if arena is not None else 0.0
+    conflict = None
+    speed = math.inf
+    if i.velocity is not None and i.position is not None:
+        speed = math.sqrt(sum(v * v for v in i.velocity))
+        conflict = brake_conflict(i.position, i.velocity, i.actors, cfg, arena, radius, i.actor_velocities)
+    yaw, track = _errors(i)
+    yaw_bound = math.radians(cfg.divergence_yaw_deg)
+
+    if s.state == "brake":
+        held = t - s.since
+        if s.reason == "divergence":
+            within = (yaw is None or yaw <= yaw_bound) and (track is None or track <= cfg.divergence_distance)
+            if within and conflict is None:
+                ev.append(SafetyEvent("info", f"back within bounds after {held:.2f} s of braking "
+                                      f"({_describe_errors(yaw, track)}): flying on"))
+                s = replace(s, state="ok", reason="", since=t, yaw_since=None, track_since=None)
+                return s, None
+            if held >= cfg.divergence_recover:
+                s = _enter(s, "landing", "divergence", t, ev, "error",
+                           f"still diverging {held:.1f} s after braking ({_describe_errors(yaw, track)}; bounds "
+                           f"{cfg.divergence_yaw_deg:g} deg, {cfg.divergence_distance:.2f} m): landing")
+                return s, Decision("land", "landing", "the controller diverged", tuple(ev))
+            return s, Decision("brake", "brake", "the controller diverged", tuple(ev))
+        if conflict is None and speed < cfg.brake_release_speed:
+            ev.append(SafetyEvent("info", f"braked to {speed:.2f} m/s in {held:.2f} s, the path is clear: flying on"))
+            s = replace(s, state="ok", reason="", since=t, yaw_since=None, track_since=None)
+            return s, None
+        if held >= cfg.brake_land_timeout:
+            why = conflict.message(radius) if conflict is not None else "the path is clear"
+            s = _enter(s, "landing", "brake", t, ev, "error",
+                       f"still braking after {held:.1f} s at {speed:.2f} m/s (limit {cfg.brake_land_timeout:g} s; "
+                       f"{why}): landing")
+            return s, Decision("land", "landing", "braking did not stop the drone", tuple(ev))
+        return s, Decision("brake", "brake", s.reason, tuple(ev))
+
+    if conflict is not None:
+        s = _enter(s, "brake", "brake", t, ev, "warning", conflict.message(radius))
+        return s, Decision("brake", "brake", conflict.message(radius), tuple(ev))
+
+    if s.state != "ok":
+        return s, None
+    ys, ya = _above(s.yaw_since, s.yaw_at, yaw, yaw_bound, t)
+    ts, ta = _above(s.track_since, s.track_at, track, cfg.divergence_distance, t)
+    s = replace(s, yaw_since=ys, yaw_at=ya, track_since=ts, track_at=ta)
+    why = []
+    if ys is not None and t - ys >= cfg.divergence_time and yaw > ya + GROWTH_EPS_RAD:
+        why.append(f"heading {math.degrees(yaw):.0f} deg off the setpoint's course (bound "
+                   f"{cfg.divergence_yaw_deg:g} deg; {math.degrees(ya):.0f} deg {t - ys:.1f} s ago)")
+    if ts is not None and t - ts >= cfg.divergence_time and track > ta + GROWTH_EPS_M:
+        why.append(f"{track:.2f} m from the setpoint and growing (bound {cfg.divergence_distance:.2f} m; "
+                   f"{ta:.2f} m {t - ts:.1f} s ago)")
+    if why:
+        msg = (f"diverging: {'; '.join(why)}: braking to a stop, level; lands unless back within bounds "
+               f"in {cfg.divergence_recover:g} s")
+        s = _enter(s, "brake", "divergence", t, ev, "error", msg)
+        return s, Decision("brake", "brake", "the controller diverged", tuple(ev))
+    return s, None
 
 
 def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
@@ -344,12 +652,12 @@ def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
 
     # geofence
     if arena is not None and i.position is not None and all(math.isfinite(v) for v in i.position):
-        lo, hi = geofence_bounds(arena)
-        tol = cfg.geofence_tolerance
-        if not all(lo[k] - tol <= i.position[k] <= hi[k] + tol for k in range(3)):
+        excess, wall = geofence_excess(arena, i.position)
+        if excess > cfg.geofence_tolerance:
             x, y, z = i.position
             s = _enter(s, "landing", "geofence", t, ev, "error",
-                       f"drone at ({x:.2f}, {y:.2f}, {z:.2f}) m is {tol:.2f} m past the geofence: landing")
+                       f"drone at ({x:.2f}, {y:.2f}, {z:.2f}) m is {excess:.2f} m past the geofence ({wall}; "
+                       f"tolerance {cfg.geofence_tolerance:.2f} m): landing")
             return s, Decision("land", "landing", "outside the geofence", tuple(ev))
 
     # mocap
@@ -370,6 +678,11 @@ def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
             return s, Decision("hold", "hold", "mocap back, waiting for it to stay", tuple(ev))
         ev.append(SafetyEvent("info", f"drone mocap back after {t - s.since:.2f} s of hold: flying on"))
         s = replace(s, state="ok", reason="", since=t, fresh_since=None)
+
+    # the drone itself: its braking path, and whether it follows its setpoint at all
+    s, decision = _watch_drone(s, i, t, cfg, arena, ev)
+    if decision is not None:
+        return s, decision
 
     # planner / controller
     if i.failure:
@@ -392,10 +705,13 @@ def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
 
 
 def may_take_off(state: SupervisorState, inputs: SupervisorInputs, t: float,
-                 cfg: SafetyConfig = SafetyConfig()) -> str | None:
+                 cfg: SafetyConfig = SafetyConfig(), arena: ArenaConfig | None = None) -> str | None:
     """Why the drone may not take off now (one line), or None when it may: it needs the
-    link, fresh good mocap of itself (at most takeoff_mocap_max_age old), enough battery,
-    a working planner and no landing in progress."""
+    link, fresh good mocap of itself (at most takeoff_mocap_max_age old), to stand inside
+    the geofence of ``arena`` (within geofence_tolerance, the landing rule's own: a drone
+    it would land at once, or one whose pose is referenced wrongly, stays on the ground),
+    enough battery, a working planner and no landing in progress. The runtime asks this
+    before any mode change or arming."""
     i = inputs
     if not i.link_ok:
         return "take-off refused: the autopilot link is down"
@@ -410,6 +726,12 @@ def may_take_off(state: SupervisorState, inputs: SupervisorInputs, t: float,
                 f"(needs at most {cfg.takeoff_mocap_max_age:g} s)")
     if state.repeats + 1 >= cfg.frozen_frames:
         return "take-off refused: the drone's mocap pose is frozen"
+    where = i.position if i.position is not None else (i.pose.position if i.pose is not None else None)
+    if arena is not None and where is not None:
+        excess, wall = geofence_excess(arena, where)
+        if excess > cfg.geofence_tolerance:
+            return ("take-off refused: the drone at ({:.2f}, {:.2f}, {:.2f}) m is {:.2f} m past the geofence "
+                    "({}; tolerance {:.2f} m)".format(*where, excess, wall, cfg.geofence_tolerance))
     if i.battery is not None and i.battery < cfg.takeoff_min_battery:
         return f"take-off refused: battery {i.battery:.0%} below {cfg.takeoff_min_battery:.0%}"
     if i.failure:

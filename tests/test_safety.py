@@ -4,6 +4,7 @@ of 50, 200 and 1000 ms simulated tick by tick (50 Hz control, 100 Hz mocap)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from hypothesis import given, settings
@@ -12,9 +13,14 @@ from hypothesis import strategies as st
 from groundstation.config import ArenaConfig, ConfigError
 from groundstation.safety import (
     ACTIONS,
+    APPROACH_EPS,
     SafetyConfig,
     SupervisorInputs,
     SupervisorState,
+    brake_attitude,
+    brake_conflict,
+    braking_distance,
+    geofence_excess,
     link_loss_failsafe,
     load_safety_config,
     may_take_off,
@@ -303,3 +309,287 @@ def test_landing_holds_through_touch_down_until_disarmed():
     s, d = supervise(s, SupervisorInputs(0.01, armed=False, airborne=False, battery=0.1), 6.0, CFG)
     assert d.state == "ok" and "cleared" in d.events[0].message
     assert "battery 10%" in may_take_off(s, SupervisorInputs(0.01, battery=0.1), 6.0, CFG)
+
+
+# ---------------------------------------------------------------------------
+# The drone itself: its braking path, divergence, the geofence's numbers, take-off
+# ---------------------------------------------------------------------------
+
+ARENA = ArenaConfig((8.0, 6.0, 3.0), 0.5, 1.0)
+EYE = (0.0, 0.0, 1.6)
+
+
+def flying_at(t: float, position, velocity, heading: float = 0.0, **kw) -> SupervisorInputs:
+    """An airborne drone with fresh mocap at ``position`` (m, plus 0.1 mm of jitter, so
+    no two frames repeat) moving at ``velocity`` (m/s)."""
+    position = (position[0] + 1e-4 * math.sin(97.0 * t), position[1], position[2])
+    pose = Pose.from_heading(t - 0.005, position, heading)
+    base = dict(mocap_age=0.005, pose=pose, armed=True, airborne=True, link_ok=True, position=tuple(position),
+                velocity=tuple(velocity), actors={"A": EYE})
+    base.update(kw)
+    return SupervisorInputs(**base)
+
+
+def simulated_path(position, velocity, cfg=CFG, dt=1e-3):
+    """The braking point mass itself, integrated: |v| for brake_reaction, then brake_accel
+    against the velocity until it stands. Positions (m)."""
+    p, v = list(position), list(velocity)
+    speed = math.sqrt(sum(c * c for c in v))
+    out, t = [tuple(p)], 0.0
+    while speed > 1e-9:
+        if t >= cfg.brake_reaction:
+            new = max(0.0, speed - cfg.brake_accel * dt)
+            v = [c * new / speed for c in v]
+            speed = new
+        p = [p[k] + v[k] * dt for k in range(3)]
+        out.append(tuple(p))
+        t += dt
+    return out
+
+
+def test_the_braking_distance_is_reaction_plus_stopping():
+    assert braking_distance(1.0, CFG) == pytest.approx(1.0 * 0.25 + 1.0 / (2 * 2.0))
+    assert braking_distance(0.0, CFG) == 0.0
+    path = simulated_path((0.0, 0.0, 1.0), (0.6, 0.8, 0.0))
+    assert math.dist(path[0], path[-1]) == pytest.approx(braking_distance(1.0, CFG), abs=2e-3)
+
+
+def test_a_drone_flying_at_an_actor_brakes_with_its_numbers():
+    # 1.40 m from A's eye at 1 m/s straight at it: the path (0.50 m) ends 0.90 m from it
+    s, d = supervise(SupervisorState(), flying_at(0.0, (-1.4, 0.0, 1.6), (1.0, 0.0, 0.0)), 0.0, CFG, ARENA)
+    assert d.action == "brake" and d.state == "brake"
+    (e,) = d.events
+    assert e.level == "warning" and "'A'" in e.message and "0.90 m" in e.message and "1.00 m/s" in e.message
+    assert "1.40 m away" in e.message
+    # the same speed 1.60 m out stops 1.10 m from A: flies
+    _, d = supervise(SupervisorState(), flying_at(0.0, (-1.6, 0.0, 1.6), (1.0, 0.0, 0.0)), 0.0, CFG, ARENA)
+    assert d.action == "fly" and not d.events
+    # passing by 1.2 m to the side: flies
+    _, d = supervise(SupervisorState(), flying_at(0.0, (-1.0, 1.2, 1.6), (1.0, 0.0, 0.0)), 0.0, CFG, ARENA)
+    assert d.action == "fly"
+
+
+def test_braking_goes_on_until_the_drone_stands_then_it_flies_on():
+    """A drone flying at A at 1 m/s from 3 m: the rule fires as its path first touches the
+    radius, the drone (braking at brake_accel after the reaction) stands outside it, and
+    the supervisor lets it fly on once it is slower than brake_release_speed."""
+    s = SupervisorState()
+    x, v, t, actions, braking_since = -3.0, 1.0, 0.0, [], None
+    while t < 4.0:
+        s, d = supervise(s, flying_at(t, (x, 0.0, 1.6), (v, 0.0, 0.0)), t, CFG, ARENA)
+        actions.append((t, x, d.action, d.events))
+        if d.action == "brake" and braking_since is None:
+            braking_since = t
+        if braking_since is not None and t - braking_since >= CFG.brake_reaction:
+            v = max(0.0, v - CFG.brake_accel * TICK)
+        x += v * TICK
+        t += TICK
+    t_brake = first([(tt, a, e) for tt, _, a, e in actions], "brake")
+    x_brake = next(xx for tt, xx, _, _ in actions if tt == t_brake)
+    # the path (0.50 m at 1 m/s) first reaches the 1.00 m radius 1.50 m from the eye
+    assert -1.5 - TICK <= x_brake <= -1.5 + 1e-9
+    released = next(tt for tt, _, a, _ in actions if tt > t_brake and a == "fly")
+    stop = t_brake + CFG.brake_reaction + (1.0 - CFG.brake_release_speed) / CFG.brake_accel
+    assert stop - 2 * TICK <= released <= stop + 4 * TICK  # whole ticks of reaction and of braking
+    assert all(a == "brake" for tt, _, a, _ in actions if t_brake <= tt < released)
+    assert all(a == "fly" for tt, _, a, _ in actions if tt >= released or tt < t_brake)
+    msgs = [e.message for _, _, _, evs in actions for e in evs]
+    assert len(msgs) == 2 and "braking" in msgs[0] and "braked to" in msgs[1] and "flying on" in msgs[1]
+    assert math.dist((x, 0.0, 1.6), EYE) >= ARENA.actor_radius - TICK * 1.0  # it stood outside
+
+
+def test_a_drone_that_does_not_stop_lands_after_brake_land_timeout():
+    s = SupervisorState()
+    t, landed = 0.0, None
+    while t < 5.0:
+        s, d = supervise(s, flying_at(t, (-1.4, 0.0, 1.6), (1.0, 0.0, 0.0)), t, CFG, ARENA)
+        if d.action == "land":
+            landed = (t, d.events)
+            break
+        assert d.action == "brake"
+        t += TICK
+    assert landed is not None and landed[0] == pytest.approx(CFG.brake_land_timeout, abs=TICK + 1e-9)
+    (e,) = landed[1]
+    assert e.level == "error" and "still braking" in e.message and "1.00 m/s" in e.message and "'A'" in e.message
+
+
+def test_a_drone_inside_the_radius_moving_out_or_hovering_is_not_braked():
+    # the actor walked up to it: the navigator moves it out; braking in place would not
+    for v in ((-0.5, 0.0, 0.0), (0.0, 0.005, 0.0), (0.0, 0.0, 0.0)):
+        _, d = supervise(SupervisorState(), flying_at(0.0, (-0.8, 0.0, 1.6), v), 0.0, CFG, ARENA)
+        assert d.action == "fly", v
+    _, d = supervise(SupervisorState(), flying_at(0.0, (-0.8, 0.0, 1.6), (0.3, 0.0, 0.0)), 0.0, CFG, ARENA)
+    assert d.action == "brake"  # ... but closing in further is
+
+
+def test_an_actor_walking_away_from_a_following_drone_is_no_threat():
+    inputs = flying_at(0.0, (-1.3, 0.0, 1.6), (0.8, 0.0, 0.0))
+    _, d = supervise(SupervisorState(), inputs, 0.0, CFG, ARENA)
+    assert d.action == "brake"  # a standing actor: the path ends 0.96 m from the eye
+    walking = replace(inputs, actor_velocities={"A": (0.8, 0.0, 0.0)})
+    _, d = supervise(SupervisorState(), walking, 0.0, CFG, ARENA)
+    assert d.action == "fly"
+    # one walking towards the drone is not credited: the drone's own path decides
+    towards = replace(inputs, actor_velocities={"A": (-0.8, 0.0, 0.0)})
+    _, d = supervise(SupervisorState(), towards, 0.0, CFG, ARENA)
+    assert d.action == "brake"
+
+
+def test_a_braking_path_out_of_the_geofence_brakes_and_names_the_wall():
+    # x max of the fence is 3.50 m; at 1 m/s from 3.30 m the path ends at 3.80 m
+    s, d = supervise(SupervisorState(), flying_at(0.0, (3.3, 0.0, 1.0), (1.0, 0.0, 0.0), actors={}), 0.0, CFG,
+                     ARENA)
+    assert d.action == "brake"
+    (e,) = d.events
+    assert "0.30 m past the geofence (x max 3.50 m)" in e.message and "1.00 m/s" in e.message
+    assert "-0.20 m past it" in e.message
+    # gliding along the fence, a hair past it: flies
+    _, d = supervise(SupervisorState(), flying_at(0.0, (3.52, 0.0, 1.0), (0.0, 1.0, 0.0), actors={}), 0.0, CFG,
+                     ARENA)
+    assert d.action == "fly"
+    # coming back in from past it: flies (the landing rule's tolerance has not been passed)
+    _, d = supervise(SupervisorState(), flying_at(0.0, (3.7, 0.0, 1.0), (-1.0, 0.0, 0.0), actors={}), 0.0, CFG,
+                     ARENA)
+    assert d.action == "fly"
+
+
+vec3 = st.tuples(st.floats(-3.0, 3.0), st.floats(-2.5, 2.5), st.floats(0.2, 2.5))
+vel3 = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-1.0, 1.0))
+
+
+@settings(max_examples=300, deadline=None)
+@given(vec3, vel3, vec3)
+def test_the_braking_rule_is_exactly_the_path_of_the_braking_drone(position, velocity, eye):
+    """Against the point mass integrated on its own: a path that enters the radius from
+    outside always brakes; a rule that says clear means the drone, braking, stays out
+    (or, already inside, gets no more than APPROACH_EPS closer)."""
+    r = ARENA.actor_radius
+    c = brake_conflict(position, velocity, {"A": eye}, CFG, None, r)
+    path = simulated_path(position, velocity, dt=2e-3)
+    now = math.dist(position, eye)
+    closest = min(math.dist(p, eye) for p in path)
+    if c is None:
+        assert closest >= r - 2e-3 or (now < r and now - closest <= APPROACH_EPS + 2e-3)
+    else:
+        assert c.actor and c.distance == pytest.approx(closest, abs=3e-3) and c.distance < r
+        assert now >= r or now - c.distance > APPROACH_EPS
+        assert c.speed == pytest.approx(math.sqrt(sum(v * v for v in velocity)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.tuples(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.just(0.0)), st.floats(-math.pi, math.pi))
+def test_the_brake_command_decelerates_against_the_velocity(velocity, heading):
+    roll, pitch = brake_attitude(velocity, heading, CFG)
+    g = 9.80665
+    fwd, left = -g * math.tan(pitch), -g * math.tan(roll)  # the controller's convention, inverted
+    ax = math.cos(heading) * fwd - math.sin(heading) * left
+    ay = math.sin(heading) * fwd + math.cos(heading) * left
+    speed = math.hypot(velocity[0], velocity[1])
+    a = math.hypot(ax, ay)
+    assert a <= CFG.brake_accel + 1e-9
+    assert a == pytest.approx(min(CFG.brake_accel, CFG.brake_gain * speed), abs=1e-9)
+    if speed > 1e-6:
+        assert (ax * velocity[0] + ay * velocity[1]) / (a * speed) == pytest.approx(-1.0, abs=1e-9)
+    assert brake_attitude((0.0, 0.0, 0.0), heading, CFG) == (0.0, 0.0)
+
+
+def hover_with(t: float, heading: float, setpoint, course: float, **kw) -> SupervisorInputs:
+    return flying_at(t, (-2.0, -1.5, 1.5), (0.0, 0.0, 0.0), heading, actors={}, setpoint=setpoint, course=course, **kw)
+
+
+def test_a_heading_that_runs_away_from_the_course_brakes_then_lands():
+    s, run = SupervisorState(), []
+    t = 0.0
+    while t < 6.0:  # the heading drifts off the course at 40 deg/s
+        heading = math.radians(40.0) * t
+        s, d = supervise(s, hover_with(t, heading, (-2.0, -1.5, 1.5), 0.0), t, CFG, ARENA)
+        run.append((t, d.action, d.events))
+        if d.action == "land":
+            break
+        t += TICK
+    crossed = 45.0 / 40.0
+    t_brake, t_land = first(run, "brake"), first(run, "land")
+    assert t_brake == pytest.approx(crossed + CFG.divergence_time, abs=2 * TICK)
+    assert t_land == pytest.approx(t_brake + CFG.divergence_recover, abs=2 * TICK)
+    assert all(a == "fly" for tt, a, _ in run if tt < t_brake)
+    msgs = [e for _, _, evs in run for e in evs]
+    assert [e.level for e in msgs] == ["error", "error"]
+    assert "diverging" in msgs[0].message and "deg off the setpoint's course" in msgs[0].message
+    assert "bound 45 deg" in msgs[0].message
+    assert "still diverging" in msgs[1].message and "landing" in msgs[1].message
+
+
+def test_a_growing_tracking_error_brakes_a_shrinking_one_does_not():
+    def run(distance_at):
+        s, out = SupervisorState(), []
+        for k in range(300):
+            t = k * TICK
+            sp = (-2.0 + distance_at(t), -1.5, 1.5)
+            s, d = supervise(s, hover_with(t, 0.0, sp, 0.0), t, CFG, ARENA)
+            out.append((t, d.action, d.events))
+        return out
+    growing = run(lambda t: 0.5 + 0.4 * t)  # past 1.0 m at 1.25 s
+    t_brake = first(growing, "brake")
+    assert t_brake == pytest.approx(1.25 + CFG.divergence_time, abs=2 * TICK)
+    msg = next(e.message for _, _, evs in growing for e in evs)
+    assert "from the setpoint and growing" in msg and "bound 1.00 m" in msg
+    # take-off: 1.6 m below the setpoint at first, closing in: never
+    climbing = run(lambda t: max(0.1, 1.6 - 0.5 * t))
+    assert {a for _, a, _ in climbing} == {"fly"}
+    # a shot's course jumping 120 deg and the drone turning to it at 60 deg/s: never
+    s = SupervisorState()
+    for k in range(200):
+        t = k * TICK
+        heading = min(math.radians(120.0), math.radians(60.0) * t)
+        s, d = supervise(s, hover_with(t, heading, (-2.0, -1.5, 1.5), math.radians(120.0)), t, CFG, ARENA)
+        assert d.action == "fly"
+
+
+def test_divergence_that_recovers_flies_on():
+    s = SupervisorState()
+    for k in range(200):  # past 45 deg at 1.5 s, 60 deg off from 2 s: braking from 3 s
+        t = k * TICK
+        s, d = supervise(s, hover_with(t, math.radians(min(60.0, 30 * t)), (-2.0, -1.5, 1.5), 0.0), t, CFG, ARENA)
+    assert d.action == "brake"
+    s, d = supervise(s, hover_with(4.0, 0.1, (-2.0, -1.5, 1.5), 0.0), 4.0, CFG, ARENA)
+    assert d.action == "fly" and "back within bounds" in d.events[0].message
+
+
+def test_the_geofence_landing_says_how_far_past_it_the_drone_is():
+    s, d = supervise(SupervisorState(), airborne(position=(3.9, 0.0, 1.0)), 0.0, CFG, ARENA)
+    assert d.action == "land"
+    assert "0.40 m past the geofence (x max 3.50 m" in d.events[0].message
+    s, d = supervise(SupervisorState(), airborne(position=(0.0, -3.0, 1.0)), 0.0, CFG, ARENA)
+    assert "0.50 m past the geofence (y min -2.50 m" in d.events[0].message
+    assert geofence_excess(ARENA, (0.0, 0.0, 2.9)) == (pytest.approx(0.4), "z max 2.50 m")
+    assert geofence_excess(ARENA, (0.0, 0.0, 1.0)) == (0.0, "")
+
+
+def test_take_off_is_refused_outside_the_geofence():
+    s = SupervisorState()
+    ground = dict(armed=False, airborne=False, link_ok=True, battery=0.9)
+    inside = SupervisorInputs(0.02, Pose(0.0, (-3.0, -2.0, 0.0)), position=(-3.0, -2.0, 0.0), **ground)
+    assert may_take_off(s, inside, 0.0, CFG, ARENA) is None
+    # the PX4 origin put the floor 0.42 m below the arena
+    below = SupervisorInputs(0.02, Pose(0.0, (-3.0, -2.0, -0.42)), position=(-3.0, -2.0, -0.42), **ground)
+    reason = may_take_off(s, below, 0.0, CFG, ARENA)
+    assert reason is not None and reason.startswith("take-off refused")
+    assert "0.42 m past the geofence (z min 0.00 m" in reason
+    out = SupervisorInputs(0.02, Pose(0.0, (3.9, 0.0, 0.0)), position=(3.9, 0.0, 0.0), **ground)
+    assert "0.40 m past the geofence (x max 3.50 m" in may_take_off(s, out, 0.0, CFG, ARENA)
+    # the freshness check still comes first
+    stale = replace(below, mocap_age=0.5)
+    assert "0.50 s old" in may_take_off(s, stale, 0.0, CFG, ARENA)
+
+
+def test_the_brake_and_divergence_keys_are_checked():
+    cfg = safety_config({"brake_accel": 3.0, "brake_reaction": 0.0, "divergence_yaw_deg": 30})
+    assert cfg.brake_accel == 3.0 and cfg.brake_reaction == 0.0 and cfg.divergence_yaw_deg == 30.0
+    with pytest.raises(ConfigError, match=r"safety.brake_accel"):
+        safety_config({"brake_accel": 0.0})
+    with pytest.raises(ConfigError, match=r"safety.brake_geofence_margin: must not be negative"):
+        safety_config({"brake_geofence_margin": -0.1})
+    with pytest.raises(ConfigError, match=r"safety.divergence_time"):
+        safety_config({"divergence_time": "long"})
+    with pytest.raises(ConfigError, match=r"divergence_yaw_deg must be below 180"):
+        safety_config({"divergence_yaw_deg": 200})
