@@ -6,7 +6,13 @@ What it shows: the transition starts where the drone really is and the camera ke
 actors framed while it moves (paper-4 starts with the pair seen in the other left/right
 order: the camera orbits A round the end of the pair), and the drone itself, not only its
 setpoint, stays outside every actor's safety radius and inside the arena.
-About 35 s (four flights of about 8 s each).
+Flown on both personalities of the fake (fitted to the recorded ArduCopter and PX4), each
+with the model the runtime picks for its dialect, and judged through the fixed camera as
+mounted (it tilts with the body). About 70 s (eight flights of about 8 s each).
+
+Bounds: in frame at least 95 % of the shot; framing RMS under 0.3, except paper-4 under
+0.4: its actors walk through each other's line of sight, where the best composition a
+kinematic camera can hold already has an RMS of 0.37 (tests/test_transitions.py).
 """
 
 from __future__ import annotations
@@ -18,22 +24,33 @@ from groundstation.config import load_config
 from groundstation.sim import run_lockstep
 
 SCENARIOS = ("paper-1", "paper-2", "paper-3", "paper-4")
+AUTOPILOTS = ("ardupilot", "px4")
 RADIUS = load_config().arena.actor_radius
+RMS_BOUND = {"paper-4": 0.4}
 RUNS: dict = {}
 
 
-def flown(name: str, tmp_path_factory) -> dict:
-    if name not in RUNS:
-        log = tmp_path_factory.mktemp(name) / f"{name}.gslog"
-        RUNS[name] = run_virtual(run_lockstep(name, log_path=log))
-    return RUNS[name]
+def flown(name: str, tmp_path_factory, autopilot: str = "ardupilot") -> dict:
+    if (name, autopilot) not in RUNS:
+        folder = tmp_path_factory.mktemp(f"{name}-{autopilot}")
+        config_dir = None
+        if autopilot != "ardupilot":  # the scenario's drone on the other personality
+            (folder / "scenarios.toml").write_text(f'[{name}.drones.D1]\nautopilot = "{autopilot}"\n')
+            config_dir = str(folder)
+        log = folder / f"{name}.gslog"
+        RUNS[name, autopilot] = run_virtual(run_lockstep(name, log_path=log, config_dir=config_dir))
+        out = RUNS[name, autopilot]
+        print(f"{name} on {autopilot}: in frame {out['in_frame_ratio']:.3f}, framing RMS "
+              f"{out['framing_error_rms']:.3f}, closest {out['min_actor_distance_m']:.2f} m")
+    return RUNS[name, autopilot]
 
 
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_the_paper_in_the_closed_loop(name, tmp_path_factory):
-    out = flown(name, tmp_path_factory)
+def test_the_paper_in_the_closed_loop(name, autopilot, tmp_path_factory):
+    out = flown(name, tmp_path_factory, autopilot)
     assert all(r["ok"] for r in out["replies"]), out["replies"]
     assert out["in_frame_ratio"] >= 0.95, out
-    assert out["framing_error_rms"] < 0.3, out
+    assert out["framing_error_rms"] < RMS_BOUND.get(name, 0.3), out
     assert out["min_actor_distance_m"] >= RADIUS, out
     assert out["left_arena"] is False, out
