@@ -71,6 +71,15 @@ class _Telemetry:
     landed: bool | None = None
     position_ned: tuple[float, float, float] | None = None
     last_t: float = 0.0
+    # Confirmed flight state (transport clock, s): when the autopilot's last heartbeat
+    # and EXTENDED_SYS_STATE came, and when our last arm/disarm and land commands were
+    # acknowledged. A heartbeat older than a command may still show the state before it
+    # (PX4 sends its heartbeat at 1 Hz: "disarmed" 4 ms after the arm ack).
+    heartbeat_t: float | None = None
+    heartbeat_armed: bool = False
+    ext_state_t: float | None = None
+    arm_command_t: float = -math.inf
+    land_command_t: float = -math.inf
 
 
 class Vehicle:
@@ -184,7 +193,8 @@ class Vehicle:
                 self.camera_compid = event.compid
             if event.compid != self.compid or not event.is_autopilot:
                 return
-            tel.armed = event.armed
+            tel.armed = tel.heartbeat_armed = event.armed
+            tel.heartbeat_t = t
             self.vehicle_type = event.type
             tel.custom_mode = event.custom_mode
             tel.base_mode = event.base_mode
@@ -251,6 +261,9 @@ class Vehicle:
                 tel.battery = msg.battery_remaining / 100.0
         elif mtype == "EXTENDED_SYS_STATE":
             tel.landed = {1: True, 2: False, 3: False, 4: False}.get(msg.landed_state)
+            tel.ext_state_t = t
+            if tel.landed is False:
+                tel.armed = True  # in the air, taking off or landing: the motors run
         elif mtype == "LOCAL_POSITION_NED":
             tel.position_ned = (msg.x, msg.y, msg.z)
         elif mtype == "STATUSTEXT":
@@ -288,7 +301,8 @@ class Vehicle:
         return VehicleStatus(t=self._clock(), armed=tel.armed, mode=tel.mode, battery=tel.battery,
                              attitude=tel.attitude, link_ok=self.link_ok, voltage=tel.voltage,
                              autopilot=self.dialect.name, system_status=tel.system_status,
-                             attitude_target=tel.attitude_target, landed=tel.landed)
+                             attitude_target=tel.attitude_target, landed=tel.landed,
+                             landed_disarmed=self.landed_disarmed)
 
     async def status_stream(self) -> AsyncIterator[VehicleStatus]:
         """Every telemetry update as a :class:`VehicleStatus` (the newest if the reader lags)."""
@@ -306,7 +320,30 @@ class Vehicle:
 
     @property
     def armed(self) -> bool:
+        """Armed as the vehicle last said so: its heartbeat, or EXTENDED_SYS_STATE in the
+        air (newer than that heartbeat). After the arm command's ack it stays False until
+        the vehicle confirms."""
         return self.tel.armed
+
+    @property
+    def landed_disarmed(self) -> bool:
+        """On the ground and disarmed, confirmed by telemetry newer than our last command:
+        a heartbeat newer than the last arm/disarm and land acks says disarmed; or an
+        EXTENDED_SYS_STATE newer than the land ack says ON_GROUND while a heartbeat newer
+        than the arm ack says disarmed. A heartbeat from before the command is not
+        believed (it may be the state before the command)."""
+        tel = self.tel
+        if tel.armed or tel.heartbeat_armed or tel.heartbeat_t is None:
+            return False
+        if tel.heartbeat_t > max(tel.arm_command_t, tel.land_command_t):
+            return True
+        return (tel.landed is True and tel.ext_state_t is not None and tel.ext_state_t > tel.land_command_t
+                and tel.heartbeat_t > tel.arm_command_t)
+
+    def _commanded(self, ack: Any, attr: str) -> None:
+        """Remember when an arm/disarm or land command was acknowledged (transport clock)."""
+        t = getattr(ack, "t", None)
+        setattr(self.tel, attr, max(t if isinstance(t, (int, float)) else -math.inf, self._clock()))
 
     @property
     def yaw(self) -> float | None:
@@ -403,12 +440,15 @@ class Vehicle:
                 self._ack_queues.pop(command, None)
 
     async def arm(self) -> None:
-        """Arm (COMPONENT_ARM_DISARM 1); CommandError with the vehicle's reason if refused."""
-        await self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        """Arm (COMPONENT_ARM_DISARM 1); CommandError with the vehicle's reason if refused.
+        ``armed`` turns True only once the vehicle's telemetry says so."""
+        ack = await self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        self._commanded(ack, "arm_command_t")
 
     async def disarm(self, force: bool = False) -> None:
         """Disarm; ``force`` (param2 21196) also in flight - it drops the vehicle."""
-        await self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0 if force else 0.0)
+        ack = await self.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0 if force else 0.0)
+        self._commanded(ack, "arm_command_t")
 
     async def set_mode(self, name: str, timeout: float | None = None) -> None:
         """Switch to ``name`` (per dialect) with DO_SET_MODE and confirm it in the heartbeat.
@@ -492,8 +532,10 @@ class Vehicle:
             self._stream._stop("land() asked", hold=False)
         if isinstance(self.dialect, ardupilot.ArduPilotDialect):
             await self.set_mode("LAND")
+            self._commanded(None, "land_command_t")
         else:
-            await self.command_long(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+            ack = await self.command_long(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+            self._commanded(ack, "land_command_t")
 
     async def hold(self) -> None:
         """Hold: a running attitude stream stops into its hold; else the dialect's hold mode."""

@@ -46,6 +46,7 @@ from groundstation.world import Tracker, load_tracker_config
 log = logging.getLogger("groundstation.runtime")
 
 TAKEOFF_PATIENCE_S = 0.5  # s: take-off looks this long for fresh mocap before it refuses
+ARM_CONFIRM_S = 3.0  # s: after the arm ack, the heartbeat (1 Hz on PX4) must say armed within this
 
 
 # --------------------------------------------------------------------------- config
@@ -249,13 +250,14 @@ class DroneLoop:
             if px4:  # OFFBOARD needs the stream first (TECHNICAL_NOTES 7.3a)
                 await v.set_mode("OFFBOARD")
                 await self._arm()
+            await self._armed_confirmed()
         except BaseException:
             self.phase = "ground"
             await self.close_stream()
             raise
         self.controller = make_controller(self.control_config)  # fresh hover-thrust estimate
         self.estimator = StateEstimator(self.control_config, self.drone_pose(st.world(st.clock.now())) or pose)
-        self.last_command = None
+        self.last_command = self.last_setpoint = None
         self.phase = "flying"
         return f"{self.name}: taking off to {height:.2f} m"
 
@@ -279,6 +281,23 @@ class DroneLoop:
                     st.event(self.name, "info", f"waiting for the autopilot's pre-arm checks: {text}")
                     said = True
                 await st.clock.sleep(1.0)
+
+    async def _armed_confirmed(self) -> None:
+        """After the arm ack, wait (the stream idling) until the vehicle's own telemetry
+        says armed (a heartbeat, or EXTENDED_SYS_STATE in the air): flight state comes from
+        confirmed vehicle state, not from the ack. Not within ARM_CONFIRM_S station
+        seconds: disarm (best effort) and raise."""
+        st = self.station
+        end = st.clock.now() + ARM_CONFIRM_S
+        while not self.vehicle.status.armed:
+            if st.clock.now() > end:
+                try:
+                    await self.vehicle.disarm()
+                except Exception:  # noqa: BLE001 - the refusal below says what matters
+                    pass
+                raise RuntimeError(f"{self.name}: arming acknowledged but the vehicle's heartbeat did not say "
+                                   f"armed within {ARM_CONFIRM_S:g} s: not taking off")
+            await st.clock.sleep(1.0 / st.cfg.rate_hz)
 
     def _on_stream_stop(self, reason: str) -> None:
         if self.phase == "flying":
@@ -360,6 +379,10 @@ class DroneLoop:
                 except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
                     self.failure = f"{type(exc).__name__}: {exc}"
                     command = setpoint = goal = None
+            if command is None and decision == "brake" and pose is not None:
+                command = self._brake_command(t, world, pose)
+                if self.estimator is not None:
+                    self.estimator.step(t, command, pose)
             if command is None:  # hold: level, zero climb (never a repeated stale setpoint)
                 command = AttitudeCommand(t, 0.0, 0.0, 0.0, 0.0, self._hover_thrust())
                 if self.estimator is not None:
@@ -386,7 +409,9 @@ class DroneLoop:
                 and status.link_ok and not self._restarting:
             self._restarting = True
             asyncio.get_running_loop().create_task(self._restart_stream())
-        elif self.phase == "landing" and not status.armed:
+        elif self.phase == "landing" and not status.armed and getattr(status, "landed_disarmed", True):
+            # only a heartbeat newer than the land command says so (a 1 Hz heartbeat from
+            # before the arm still says "disarmed")
             self.phase = "ground"
             self.estimator, self.nav_state, self.last_command = None, None, None
             st.event(self.name, "info", "landed and disarmed")
@@ -416,6 +441,18 @@ class DroneLoop:
             await self._safe_land()
         finally:
             self._restarting = False
+
+    def _brake_command(self, t: float, world: WorldState, pose: Pose) -> AttitudeCommand:
+        """The supervisor's brake (safety.brake_attitude): a deceleration against the
+        drone's tracked velocity, in the frame of its measured heading, zero climb (or the
+        hover thrust over the tilt's cosine), no yaw rate; level once it stands."""
+        from groundstation.safety import brake_attitude
+        v = world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0))
+        roll, pitch = brake_attitude(v, pose.heading, self.station.safety_config, self.control_config.g)
+        thrust = self._hover_thrust()
+        if thrust is not None:
+            thrust = min(1.0, thrust / max(0.5, math.cos(roll) * math.cos(pitch)))
+        return AttitudeCommand(t, roll, pitch, 0.0, 0.0, thrust)
 
     def _hover_thrust(self) -> float | None:
         if not self.control_config.thrust_mode:
@@ -660,7 +697,8 @@ class Runtime:
                 end = t + TAKEOFF_PATIENCE_S
                 while True:
                     reason = may_take_off(d.safety_state or SupervisorState(),
-                                          self.safety_inputs(d, t, world, d.vehicle.status), t, self.safety_config)
+                                          self.safety_inputs(d, t, world, d.vehicle.status), t, self.safety_config,
+                                          self.config.arena)
                     if not reason or t >= end:
                         break
                     await self.clock.sleep(1.0 / self.cfg.rate_hz)
@@ -709,18 +747,30 @@ class Runtime:
     # -- safety -------------------------------------------------------------------
 
     def safety_inputs(self, d: DroneLoop, t: float, world: WorldState, status: Any) -> Any:
+        """What the supervisor is told of drone ``d`` this tick: its mocap, link, battery,
+        its tracked velocity, the actors' eye points and velocities, and the setpoint the
+        controller was last given (None unless flying one). ``armed`` stays True until the
+        vehicle confirmed it is down and disarmed (a heartbeat older than the last arm or
+        land command is not believed)."""
         from groundstation.safety import SupervisorInputs
         raw = world.bodies.get(d.cfg.body)
+        actors = {n: eye_point(world.bodies[n]) for n in self.actor_names(world) if n in world.bodies}
+        sp = d.last_setpoint if d.phase == "flying" else None
+        armed = bool(status.armed) or not getattr(status, "landed_disarmed", not status.armed)
         return SupervisorInputs(
             mocap_age=(t - raw.t) if raw is not None else None, pose=raw,
             link_ok=bool(status.link_ok), battery=status.battery, failure=d.failure,
-            armed=bool(status.armed), airborne=d.phase == "flying",
+            armed=armed, airborne=d.phase == "flying",
             autopilot=getattr(getattr(d.vehicle, "dialect", None), "name", ""),
             autopilot_params={k: v[0] for k, v in getattr(d.vehicle, "params", {}).items()},
-            position=raw.position if raw is not None else None)
+            position=raw.position if raw is not None else None,
+            velocity=world.velocities.get(d.cfg.body), actors=actors,
+            actor_velocities={n: world.velocities[n] for n in actors if n in world.velocities},
+            setpoint=sp.position if sp is not None else None, course=sp.course if sp is not None else None)
 
     def supervise(self, d: DroneLoop, t: float, world: WorldState, pose: Pose | None, status: Any) -> str:
-        """The supervisor's decision for this tick: "fly" | "hold" | "land" | "stop-streaming"."""
+        """The supervisor's decision for this tick: "fly" | "hold" | "brake" | "land" |
+        "stop-streaming"."""
         from groundstation.safety import SupervisorState, supervise
         if d.safety_state is None:
             d.safety_state = SupervisorState()
@@ -826,8 +876,8 @@ class Runtime:
 
     async def run_vehicle_poses(self, d: DroneLoop) -> None:
         """``--drone-pose vehicle``: the drone's pose from its autopilot's own estimate
-        (groundstation/control/flight.py VehiclePoses: LOCAL_POSITION_NED + ATTITUDE)."""
-        from groundstation.control.flight import VehiclePoses
+        (groundstation/flight.py VehiclePoses: LOCAL_POSITION_NED + ATTITUDE)."""
+        from groundstation.flight import VehiclePoses
         poses = VehiclePoses(d.vehicle)
         seen = 0
         try:

@@ -336,3 +336,6 @@ class VehicleStatus:
     system_status: int = 0  # MAV_STATE
     attitude_target: Quat | None = None  # the autopilot's echo, q_ENU<-FLU
     landed: bool | None = None
+    #: on the ground and disarmed, confirmed by a heartbeat (or EXTENDED_SYS_STATE) newer
+    #: than the last arm or land command (drivers/vehicle.py Vehicle.landed_disarmed)
+    landed_disarmed: bool = False
