@@ -30,8 +30,9 @@ from dataclasses import replace
 import pytest
 
 from drivers.vehicle import Vehicle
-from groundstation.control.flight import ControlLoop, Tick, VehiclePoses, hold, take_off
-from groundstation.control.identify import StepTest, fly_step_tests, identify
+from groundstation.flight import ControlLoop, Tick, VehiclePoses, hold, take_off
+from groundstation.control.identify import decide, fit_all, log_responses
+from groundstation.identify_flight import StepTest, fly_step_tests
 from groundstation.control.models import ControlConfig, load_control_config
 from groundstation.flightlog import read_log
 from groundstation.frames import wrap_pi
@@ -312,8 +313,8 @@ def px4_flights(sitl_config, tmp_path_factory):
         asyncio.run(asyncio.wait_for(fly_step_tests(fake.url, log, plan=PX4_PLAN, slack=SLACK), 60))
     finally:
         fake.close()
-    fits = identify(read_log(log).records)
-    model = fits["translation"].values()
+    fits = fit_all(log_responses(read_log(log).records))
+    model = {k: v for k, v in decide(fits).values.items() if k in ("tau", "k", "tau_tilt")}
     fakes = {name: FakeProcess("px4", sitl_config) for name in CONTROLLERS}
     try:
         async def both():
@@ -326,7 +327,7 @@ def px4_flights(sitl_config, tmp_path_factory):
     finally:
         for f in fakes.values():
             f.close()
-    print(f"\npx4 identified: {fits['translation'].describe()}")
+    print(f"\npx4 identified: {fits['translation'].describe()}; {fits['tilt'].describe()}")
     for name, r in results.items():
         print(f"px4 {name}: {r}")
     return fits, results

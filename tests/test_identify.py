@@ -316,3 +316,36 @@ def test_command_errors_are_one_line(tmp_path, args, message):
     r = gs(*args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+# --- the step tests flown on the SITL fake --------------------------------------------
+
+
+def test_step_tests_fly_on_the_conservative_hold_and_fit(tmp_path):
+    """identify --fly on the fake (its own process): the hold flies the steps whatever the
+    model, the log fits, and the fit lands near what the fake answers (its tilt lag, the
+    drag it is given) without any model of it in the hold."""
+    import socket
+
+    (tmp_path / "sitl.toml").write_text("[ardupilot]\nready_delay_s = 0.2\n")
+    (tmp_path / "control.toml").write_text("# mine\n[lqr]\nlqr_r = 0.5   # kept\n")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    fake = subprocess.Popen([sys.executable, "-m", "fakes.sitl", "--port", str(port), "--config", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "listening on" in fake.stdout.readline()
+        r = gs("--fly", f"tcp:127.0.0.1:{port}", "--log", tmp_path / "steps.jsonl", "--config", tmp_path,
+               "--slack", "8", timeout=150)
+    finally:
+        fake.terminate()
+        fake.wait(10)
+    print(r.stdout)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "on the conservative hold" in r.stdout and "wrote [model]" in r.stdout
+    text = (tmp_path / "control.toml").read_text()
+    assert text.startswith("# mine\n[lqr]\nlqr_r = 0.5   # kept\n")
+    got = load_control_config(tmp_path)
+    assert 0.05 < got.tau_tilt < 0.5 and 0.0 <= got.tilt_delay < 0.2
+    assert 0.5 < got.k < 1.5 and 0.0 < got.yaw_lag < 1.0 and 0.05 < got.tau_climb < 1.5
