@@ -40,8 +40,9 @@ def flown(name: str, tmp_path_factory, autopilot: str = "ardupilot") -> dict:
         log = folder / f"{name}.gslog"
         RUNS[name, autopilot] = run_virtual(run_lockstep(name, log_path=log, config_dir=config_dir))
         out = RUNS[name, autopilot]
-        print(f"{name} on {autopilot}: in frame {out['in_frame_ratio']:.3f}, framing RMS "
-              f"{out['framing_error_rms']:.3f}, closest {out['min_actor_distance_m']:.2f} m")
+        print(f"{name} on {autopilot}: in frame {out['in_frame_ratio']:.3f}, framing RMS / max "
+              f"{out['framing_error_rms']:.3f} / {out['framing_error_max']:.3f}, closest "
+              f"{out['min_actor_distance_m']:.2f} m, tracking RMS {out['tracking_error_rms_m']:.3f} m")
     return RUNS[name, autopilot]
 
 
