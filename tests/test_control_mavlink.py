@@ -336,8 +336,8 @@ def px4_flights(sitl_config, tmp_path_factory):
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_px4_thrust_step_and_circle(px4_flights, name):
     fits, results = px4_flights
-    tr = fits["translation"]
-    assert 0.5 < tr.tau < 1.5  # SIH-like drag: 1.6 N s/m on 1.5 kg (plus the quadratic part)
+    tau = {p.key: p.value for p in fits["translation"].params}["tau"]
+    assert 0.5 < tau < 1.5  # SIH-like drag: 1.6 N s/m on 1.5 kg (plus the quadratic part)
     r = results[name]
     check_flight(r)
     overshoot, settle = r["step"]
