@@ -444,15 +444,17 @@ class DroneLoop:
 
     def _brake_command(self, t: float, world: WorldState, pose: Pose) -> AttitudeCommand:
         """The supervisor's brake (safety.brake_attitude): a deceleration against the
-        drone's tracked velocity, in the frame of its measured heading, zero climb (or the
-        hover thrust over the tilt's cosine), no yaw rate; level once it stands."""
+        drone's tracked velocity, the tilt meant about the drone's measured heading, which
+        is also the yaw sent (no turn while braking: the yaw loop may be what diverged);
+        zero climb (or the hover thrust over the tilt's cosine); level once it stands."""
         from groundstation.safety import brake_attitude
         v = world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0))
-        roll, pitch = brake_attitude(v, pose.heading, self.station.safety_config, self.control_config.g)
+        heading = pose.heading
+        roll, pitch = brake_attitude(v, heading, self.station.safety_config, self.control_config.g)
         thrust = self._hover_thrust()
         if thrust is not None:
             thrust = min(1.0, thrust / max(0.5, math.cos(roll) * math.cos(pitch)))
-        return AttitudeCommand(t, roll, pitch, 0.0, 0.0, thrust)
+        return AttitudeCommand(t, roll, pitch, 0.0, 0.0, thrust, heading)
 
     def _hover_thrust(self) -> float | None:
         if not self.control_config.thrust_mode:

@@ -223,7 +223,9 @@ def _wrap(angle: float) -> float:
 #   the navigator's convention) or ending more than brake_geofence_margin past the
 #   geofence -> "brake" (the runtime commands a deceleration opposing the velocity,
 #   whatever the controller asks). Slower than brake_release_speed with the path clear ->
-#   "fly" again; still braking after brake_land_timeout -> "land".
+#   "fly" again; still braking after brake_land_timeout, or faster (by
+#   brake_release_speed) than when braking began once 2 brake_reaction have passed (the
+#   plant does not do what it is asked) -> "land".
 # * the controller diverging: the drone's heading more than divergence_yaw_deg from the
 #   setpoint's course, or the drone more than divergence_distance from the setpoint and
 #   not closing in, for divergence_time -> "brake" (stop, level); not back within both
@@ -416,6 +418,8 @@ class SupervisorState:
     yaw_at: float = 0.0
     track_since: float | None = None
     track_at: float = 0.0
+    #: the drone's speed (m/s) when braking began
+    brake_speed: float = 0.0
 
 
 _PX4_OBL_ACTIONS = {0: "Position", 1: "Altitude", 2: "Stabilized", 3: "Return", 4: "Land", 5: "Hold",
@@ -546,6 +550,11 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
                                       f"({_describe_errors(yaw, track)}): flying on"))
                 s = replace(s, state="ok", reason="", since=t, yaw_since=None, track_since=None)
                 return s, None
+            if held >= 2.0 * cfg.brake_reaction and speed > s.brake_speed + cfg.brake_release_speed:
+                s = _enter(s, "landing", "divergence", t, ev, "error",
+                           f"braking is not slowing the diverging drone ({s.brake_speed:.2f} -> {speed:.2f} m/s "
+                           f"in {held:.2f} s; {_describe_errors(yaw, track)}): landing")
+                return s, Decision("land", "landing", "the controller diverged", tuple(ev))
             if held >= cfg.divergence_recover:
                 s = _enter(s, "landing", "divergence", t, ev, "error",
                            f"still diverging {held:.1f} s after braking ({_describe_errors(yaw, track)}; bounds "
@@ -556,6 +565,13 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
             ev.append(SafetyEvent("info", f"braked to {speed:.2f} m/s in {held:.2f} s, the path is clear: flying on"))
             s = replace(s, state="ok", reason="", since=t, yaw_since=None, track_since=None)
             return s, None
+        if held >= 2.0 * cfg.brake_reaction and speed > s.brake_speed + cfg.brake_release_speed:
+            # the brake is not braking (a plant whose attitude is not what it is asked,
+            # e.g. a mirrored heading): level and down by the autopilot's own landing
+            s = _enter(s, "landing", "brake", t, ev, "error",
+                       f"braking is not slowing the drone ({s.brake_speed:.2f} -> {speed:.2f} m/s in {held:.2f} s): "
+                       "landing")
+            return s, Decision("land", "landing", "braking did not slow the drone", tuple(ev))
         if held >= cfg.brake_land_timeout:
             why = conflict.message(radius) if conflict is not None else "the path is clear"
             s = _enter(s, "landing", "brake", t, ev, "error",
@@ -566,6 +582,7 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
 
     if conflict is not None:
         s = _enter(s, "brake", "brake", t, ev, "warning", conflict.message(radius))
+        s = replace(s, brake_speed=speed)
         return s, Decision("brake", "brake", conflict.message(radius), tuple(ev))
 
     if s.state != "ok":
@@ -584,6 +601,7 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
         msg = (f"diverging: {'; '.join(why)}: braking to a stop, level; lands unless back within bounds "
                f"in {cfg.divergence_recover:g} s")
         s = _enter(s, "brake", "divergence", t, ev, "error", msg)
+        s = replace(s, brake_speed=speed)
         return s, Decision("brake", "brake", "the controller diverged", tuple(ev))
     return s, None
 

@@ -593,3 +593,23 @@ def test_the_brake_and_divergence_keys_are_checked():
         safety_config({"divergence_time": "long"})
     with pytest.raises(ConfigError, match=r"divergence_yaw_deg must be below 180"):
         safety_config({"divergence_yaw_deg": 200})
+
+
+def test_a_brake_that_speeds_the_drone_up_lands_at_once():
+    """A plant that does not do what it is asked (a mirrored heading): braking makes the
+    drone faster, so the supervisor lands it instead of braking for brake_land_timeout."""
+    s, t, v, x, out = SupervisorState(), 0.0, 1.0, -3.0, []
+    while t < 3.0:
+        s, d = supervise(s, flying_at(t, (x, 0.0, 1.6), (v, 0.0, 0.0)), t, CFG, ARENA)
+        out.append((t, d.action, d.events))
+        if d.action == "land":
+            break
+        if d.action == "brake":
+            v += CFG.brake_accel * TICK  # the wrong way
+        x += v * TICK
+        t += TICK
+    t_brake, t_land = first(out, "brake"), first(out, "land")
+    assert t_brake is not None and t_land is not None
+    assert t_land - t_brake <= 2 * CFG.brake_reaction + 2 * TICK
+    msg = [e.message for _, _, evs in out for e in evs][-1]
+    assert "braking is not slowing the drone (1.00 ->" in msg and "landing" in msg
