@@ -297,8 +297,8 @@ def test_course_step_across_180_degrees_goes_the_short_way(ardupilot_flights, na
 
 
 #: The PID tuned for the PX4 airframe (in config, as a user would for this vehicle): its drag
-#: (tau ~1.2 s) must come from the velocity loop, the shipped gains suit a drag-free airframe.
-PX4_PID = dict(pid_pos_p=2.5, pid_vel_p=6.0, pid_vel_i=4.0, pid_vel_imax=2.0)
+#: (tau ~1 s) must come from the velocity loop; gentler than a drag-free tuning for its 0.25 s tilt lag.
+PX4_PID = dict(pid_pos_p=2.0, pid_vel_p=4.0, pid_vel_i=2.0, pid_vel_imax=2.0)
 PX4_PLAN = (StepTest("pitch", -math.radians(5), 1.2, 2.0), StepTest("pitch", math.radians(5), 1.2, 2.0),
             StepTest("roll", math.radians(5), 1.2, 2.0), StepTest("roll", -math.radians(5), 1.2, 2.0))
 
