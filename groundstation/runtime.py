@@ -188,6 +188,7 @@ class DroneLoop:
             ccfg = replace(ccfg, thrust_mode=True)  # OFFBOARD attitude takes thrust, not climb rate
         self.control_config = replace(ccfg, dt=1.0 / station.cfg.rate_hz)
         self.controller = make_controller(self.control_config)
+        self.response = self._new_response()
         self.estimator: StateEstimator | None = None
         self.stream: Any = None
         self.phase = "ground"  # ground | flying | landing
@@ -256,6 +257,7 @@ class DroneLoop:
             await self.close_stream()
             raise
         self.controller = make_controller(self.control_config)  # fresh hover-thrust estimate
+        self.response = self._new_response()
         self.estimator = StateEstimator(self.control_config, self.drone_pose(st.world(st.clock.now())) or pose)
         self.last_command = self.last_setpoint = None
         self.phase = "flying"
@@ -395,6 +397,7 @@ class DroneLoop:
                     self.stream_fault = str(exc)
                 command = None
             self.last_command = command
+            self._learn_response(command, pose)
             if setpoint is not None:
                 self.last_setpoint = setpoint
             if goal is not None:
@@ -442,6 +445,27 @@ class DroneLoop:
         finally:
             self._restarting = False
 
+    def _new_response(self) -> Any:
+        """A fresh plant-response map (groundstation/control/response.py): commands paired
+        with the tilt they produce one tilt lag later."""
+        from groundstation.control.response import ResponseMap
+        c = self.control_config
+        return ResponseMap(c.dt, c.tau_tilt)
+
+    def _learn_response(self, command: AttitudeCommand | None, pose: Pose | None) -> None:
+        """Feed the response map this tick's commanded world tilt acceleration (the tilt
+        about the yaw sent) and the one the mocap attitude shows."""
+        from groundstation.control.estimator import tilt_acceleration
+        from groundstation.control.models import body_accel_from_attitude
+        g = self.control_config.g
+        if command is None or command.yaw is None:
+            u = (0.0, 0.0)
+        else:
+            fwd, left = body_accel_from_attitude(command.roll, command.pitch, g)
+            c, s_ = math.cos(command.yaw), math.sin(command.yaw)
+            u = (c * fwd - s_ * left, s_ * fwd + c * left)
+        self.response.update(u, tilt_acceleration(pose.orientation, g) if pose is not None else None)
+
     def _brake_command(self, t: float, world: WorldState, pose: Pose) -> AttitudeCommand:
         """The supervisor's brake (safety.brake_attitude): a deceleration against the
         drone's tracked velocity, the tilt meant about the drone's measured heading, which
@@ -450,7 +474,8 @@ class DroneLoop:
         from groundstation.safety import brake_attitude
         v = world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0))
         heading = pose.heading
-        roll, pitch = brake_attitude(v, heading, self.station.safety_config, self.control_config.g)
+        roll, pitch = brake_attitude(v, heading, self.station.safety_config, self.control_config.g,
+                                     through=self.response.inverse)
         thrust = self._hover_thrust()
         if thrust is not None:
             thrust = min(1.0, thrust / max(0.5, math.cos(roll) * math.cos(pitch)))
@@ -768,7 +793,8 @@ class Runtime:
             position=raw.position if raw is not None else None,
             velocity=world.velocities.get(d.cfg.body), actors=actors,
             actor_velocities={n: world.velocities[n] for n in actors if n in world.velocities},
-            setpoint=sp.position if sp is not None else None, course=sp.course if sp is not None else None)
+            setpoint=sp.position if sp is not None else None, course=sp.course if sp is not None else None,
+            response_fault=d.response.fault() if d.phase == "flying" else None)
 
     def supervise(self, d: DroneLoop, t: float, world: WorldState, pose: Pose | None, status: Any) -> str:
         """The supervisor's decision for this tick: "fly" | "hold" | "brake" | "land" |

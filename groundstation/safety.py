@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Callable, Any, Mapping
 
 from groundstation.config import ArenaConfig, ConfigError, load_raw, number
 from groundstation.framing.vec import Vec
@@ -168,19 +168,27 @@ def brake_conflict(position: Vec, velocity: Vec, actors: Mapping[str, Vec], cfg:
     return None
 
 
-def brake_attitude(velocity: Vec, heading: float, cfg: "SafetyConfig", g: float = 9.80665
+def brake_attitude(velocity: Vec, heading: float, cfg: "SafetyConfig", g: float = 9.80665,
+                   through: "Callable[[tuple[float, float]], tuple[float, float]] | None" = None
                    ) -> tuple[float, float]:
     """(roll, pitch) (rad, aviation: roll right-side-down, pitch nose-up) of a level-height
     braking command: the horizontal deceleration min(brake_accel, brake_gain |v|) (m/s^2)
     against the horizontal ``velocity`` (m/s), in the frame of the drone's measured
     ``heading`` (rad, ENU), pitch = atan(-a_forward / g), roll = atan(-a_left / g) (the
-    controller's convention, groundstation/control/feedback.py). Zero at rest."""
+    controller's convention, groundstation/control/feedback.py). Zero at rest. ``through``
+    maps the wanted world deceleration to the command that gives it on this plant
+    (groundstation/control/response.py: a mirrored plant is braked through its mirror)."""
     vx, vy = velocity[0], velocity[1]
     speed = math.hypot(vx, vy)
     if not (speed > 0.0 and math.isfinite(speed) and math.isfinite(heading)):
         return 0.0, 0.0
     a = min(cfg.brake_accel, cfg.brake_gain * speed)
     ax, ay = -vx / speed * a, -vy / speed * a
+    if through is not None:
+        ax, ay = through((ax, ay))
+        n = math.hypot(ax, ay)
+        if n > cfg.brake_accel * 1.5:  # the inverse of a weak map asks for too much
+            ax, ay = ax * cfg.brake_accel * 1.5 / n, ay * cfg.brake_accel * 1.5 / n
     c, s_ = math.cos(heading), math.sin(heading)
     fwd, left = c * ax + s_ * ay, -s_ * ax + c * ay
     return math.atan(-left / g), math.atan(-fwd / g)
@@ -240,10 +248,10 @@ _SAFETY_KEYS = ("actor_radius", "mocap_hold_timeout", "mocap_land_timeout", "moc
                 "takeoff_mocap_max_age", "takeoff_min_battery", "geofence_tolerance",
                 "brake_accel", "brake_reaction", "brake_geofence_margin", "brake_release_speed",
                 "brake_land_timeout", "brake_gain", "divergence_yaw_deg", "divergence_distance",
-                "divergence_time", "divergence_recover")
+                "divergence_time", "divergence_recover", "brake_track_error")
 
 #: keys that may be zero (the rest must be positive)
-_ZERO_OK = ("geofence_tolerance", "brake_reaction", "brake_geofence_margin")
+_ZERO_OK = ("geofence_tolerance", "brake_reaction", "brake_geofence_margin", "brake_track_error")
 
 #: a path that gets less than this much closer to an actor than the drone already is
 #: does not count as entering (m): a hovering drone's mocap velocity noise (~0.02 m/s)
@@ -292,6 +300,10 @@ class SafetyConfig:
     divergence_time: float = 1.5
     #: s: not back within both bounds this long after that: land
     divergence_recover: float = 2.0
+    #: m: the braking-path rule acts once the drone is this far from its setpoint (or has
+    #: none): a drone on the navigator's plan brakes by the navigator's own barriers, which
+    #: start earlier and gentler than the supervisor's reaction-time model; 0 = always
+    brake_track_error: float = 0.4
 
 
 def safety_config(raw: Mapping[str, Any] | None, where: str = "arena.toml") -> SafetyConfig:
@@ -367,6 +379,7 @@ class SupervisorInputs:
     actor_velocities: Mapping[str, Vec] = field(default_factory=dict)
     setpoint: Vec | None = None
     course: float | None = None
+    response_fault: str | None = None
 
 
 @dataclass(frozen=True)
@@ -540,11 +553,14 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
         conflict = brake_conflict(i.position, i.velocity, i.actors, cfg, arena, radius, i.actor_velocities)
     yaw, track = _errors(i)
     yaw_bound = math.radians(cfg.divergence_yaw_deg)
+    if conflict is not None and track is not None and track < cfg.brake_track_error and s.state != "brake":
+        conflict = None  # on its plan: the navigator brakes for this, earlier and gentler
 
     if s.state == "brake":
         held = t - s.since
         if s.reason == "divergence":
-            within = (yaw is None or yaw <= yaw_bound) and (track is None or track <= cfg.divergence_distance)
+            within = ((yaw is None or yaw <= yaw_bound) and (track is None or track <= cfg.divergence_distance)
+                      and not i.response_fault)
             if within and conflict is None:
                 ev.append(SafetyEvent("info", f"back within bounds after {held:.2f} s of braking "
                                       f"({_describe_errors(yaw, track)}): flying on"))
@@ -558,7 +574,8 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
             if held >= cfg.divergence_recover:
                 s = _enter(s, "landing", "divergence", t, ev, "error",
                            f"still diverging {held:.1f} s after braking ({_describe_errors(yaw, track)}; bounds "
-                           f"{cfg.divergence_yaw_deg:g} deg, {cfg.divergence_distance:.2f} m): landing")
+                           f"{cfg.divergence_yaw_deg:g} deg, {cfg.divergence_distance:.2f} m"
+                           + (f"; {i.response_fault}" if i.response_fault else "") + "): landing")
                 return s, Decision("land", "landing", "the controller diverged", tuple(ev))
             return s, Decision("brake", "brake", "the controller diverged", tuple(ev))
         if conflict is None and speed < cfg.brake_release_speed:
@@ -579,6 +596,15 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
                        f"{why}): landing")
             return s, Decision("land", "landing", "braking did not stop the drone", tuple(ev))
         return s, Decision("brake", "brake", s.reason, tuple(ev))
+
+    if i.response_fault:
+        # the plant does not answer as modelled: every correction of the controller may push
+        # the wrong way; brake (through the learned response), land unless it recovers
+        msg = (f"diverging: {i.response_fault}: braking to a stop through the measured response; "
+               f"lands unless back within bounds in {cfg.divergence_recover:g} s")
+        s = _enter(s, "brake", "divergence", t, ev, "error", msg)
+        s = replace(s, brake_speed=speed)
+        return s, Decision("brake", "brake", "the drone does not answer as modelled", tuple(ev))
 
     if conflict is not None:
         s = _enter(s, "brake", "brake", t, ev, "warning", conflict.message(radius))
