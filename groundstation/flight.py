@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 from groundstation import frames
@@ -33,6 +33,45 @@ Reference = Callable[[float], tuple[NavSetpoint, Vec3, float]]
 Override = Callable[[float, AttitudeCommand], AttitudeCommand]
 #: pose_filter(tick time s, the newest telemetry pose or None) -> the pose the controller gets, or None
 PoseFilter = Callable[[float, Pose | None], Pose | None]
+
+
+class FloorReference:
+    """Where the autopilot's local frame is in the arena, for ``--drone-pose vehicle``.
+
+    A GPS/baro autopilot's local origin is not the arena's: PX4's z origin was anywhere
+    from -0.42 to +0.70 m off the floor across seven boots, which put the floor below the
+    arena. Given ``origin`` (world ENU, m; station.toml ``vehicle_origin``) it is added to
+    every pose. Without it, x and y are taken as the arena's and the floor is found from
+    the pose on the ground: the mean local z over the last ``window`` samples while the
+    vehicle is on the ground and disarmed, frozen at arming (so a flight never moves it).
+    """
+
+    def __init__(self, origin: Vec3 | None = None, window: int = 25) -> None:
+        self.fixed = origin is not None
+        self.origin: Vec3 = tuple(origin) if origin is not None else (0.0, 0.0, 0.0)
+        self.window = window
+        self._ground: list[float] = []
+        self.found = self.fixed
+        self.found_now = False
+
+    def apply(self, pose: Pose, on_ground: bool) -> Pose:
+        """``pose`` in the arena (its position moved by the origin); learns the floor from
+        ``pose`` while ``on_ground``."""
+        self.found_now = False
+        if not self.fixed and on_ground:
+            self._ground.append(pose.position[2])
+            del self._ground[:-self.window]
+            self.origin = (0.0, 0.0, -sum(self._ground) / len(self._ground))
+            if not self.found and len(self._ground) >= self.window:
+                self.found = self.found_now = True
+        o = self.origin
+        return replace(pose, position=(pose.position[0] + o[0], pose.position[1] + o[1], pose.position[2] + o[2]))
+
+    def describe(self) -> str:
+        if self.fixed:
+            return f"vehicle pose: the autopilot's origin at {self.origin} m (station.toml vehicle_origin)"
+        return (f"vehicle pose: the floor is the pose on the ground, {-self.origin[2]:+.2f} m in the "
+                f"autopilot's local z (set vehicle_origin in station.toml to fix it instead)")
 
 
 class VehiclePoses:

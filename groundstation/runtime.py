@@ -60,6 +60,9 @@ class DroneConfig:
     body: str
     camera: str = ""
     vehicle: str = ""
+    #: world ENU (m) of the autopilot's local origin, for ``--drone-pose vehicle``; None:
+    #: x, y taken as the arena's and the floor found from the pose on the ground
+    vehicle_origin: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -94,11 +97,17 @@ def station_config_from_raw(raw: Mapping[str, Any], where: str = "station.toml")
     for name, t in dict(raw.get("drones", {})).items():
         if not isinstance(t, Mapping):
             raise ConfigError(f"{where}: drones.{name}: expected a table")
-        bad = set(t) - {"body", "camera", "vehicle"}
+        bad = set(t) - {"body", "camera", "vehicle", "vehicle_origin"}
         if bad:
-            raise ConfigError(f"{where}: drones.{name}: unknown key {sorted(bad)[0]!r} (known: body, camera, vehicle)")
+            raise ConfigError(f"{where}: drones.{name}: unknown key {sorted(bad)[0]!r} "
+                              "(known: body, camera, vehicle, vehicle_origin)")
+        origin = t.get("vehicle_origin")
+        if origin is not None:
+            if not isinstance(origin, list) or len(origin) != 3:
+                raise ConfigError(f"{where}: drones.{name}.vehicle_origin: expected [x, y, z] in metres, got {origin!r}")
+            origin = tuple(number(v, f"{where}: drones.{name}.vehicle_origin") for v in origin)
         drones.append(DroneConfig(str(name), str(t.get("body", name)), str(t.get("camera", "")),
-                                  str(t.get("vehicle", ""))))
+                                  str(t.get("vehicle", "")), origin))
     if drones:
         kw["drones"] = tuple(drones)
     names = dict(raw.get("actors", {})).get("names", [])
@@ -905,14 +914,17 @@ class Runtime:
     async def run_vehicle_poses(self, d: DroneLoop) -> None:
         """``--drone-pose vehicle``: the drone's pose from its autopilot's own estimate
         (groundstation/flight.py VehiclePoses: LOCAL_POSITION_NED + ATTITUDE)."""
-        from groundstation.flight import VehiclePoses
+        from groundstation.flight import FloorReference, VehiclePoses
         poses = VehiclePoses(d.vehicle)
+        floor = FloorReference(d.cfg.vehicle_origin)
         seen = 0
         try:
             while not self._stopping:
                 if poses.count != seen and poses.pose is not None:
                     seen = poses.count
-                    p = poses.pose
+                    p = floor.apply(poses.pose, on_ground=d.phase == "ground" and not d.vehicle.armed)
+                    if floor.found_now:
+                        self.event(d.name, "info", floor.describe())
                     self.tracker.add(d.cfg.body, replace(p, t=self.clock.from_monotonic(p.t)))
                 await self.clock.sleep(0.25 / self.cfg.rate_hz)
         finally:

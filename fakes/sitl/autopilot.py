@@ -56,6 +56,10 @@ class AutopilotConfig:
     home: tuple[float, float, float] = (-3.0, -2.0, 0.0)  # world ENU, m
     home_yaw: float = 0.0  # ENU, rad
     origin_lat_lon_alt: tuple[float, float, float] = (-35.363261, 149.165230, 584.0)
+    #: world ENU (m) of the autopilot's own local frame origin: LOCAL_POSITION_NED is the
+    #: position from there (a GPS/baro origin is not the arena's: PX4's z origin was -0.42 to
+    #: +0.70 m off the floor across boots)
+    local_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     physics_rate_hz: float = 250.0
     seed: int = 0
     sysid: int = 1
@@ -542,7 +546,8 @@ class Autopilot:
             return mav.MAVLink_attitude_message(t_ms, roll, pitch, yaw, m.roll_rate, m.pitch_rate,
                                                 frames.yaw_rate_enu_to_ned(m.yaw_rate))
         if mid == LOCAL_POSITION_NED:
-            x, y, z = frames.enu_to_ned(m.position)
+            o = self.cfg.local_origin
+            x, y, z = frames.enu_to_ned((m.position[0] - o[0], m.position[1] - o[1], m.position[2] - o[2]))
             vx, vy, vz = frames.enu_to_ned(m.velocity)
             return mav.MAVLink_local_position_ned_message(t_ms, x, y, z, vx, vy, vz)
         if mid == ATTITUDE_TARGET:

@@ -22,7 +22,8 @@ PERSONALITIES = ("ardupilot", "px4")
 # kind: "num" any finite, "pos" > 0, "nonneg" >= 0, "prob" in [0, 1), "bool", "vec3", "int", "sign" (+1 or -1),
 # "yaw_model" (one of physics.YAW_MODELS)
 SCHEMA: dict[str, dict[str, str]] = {
-    "sitl": {"home": "vec3", "home_heading_deg": "num", "origin_lat_lon_alt": "vec3", "physics_rate_hz": "pos",
+    "sitl": {"home": "vec3", "home_heading_deg": "num", "origin_lat_lon_alt": "vec3", "local_origin": "vec3",
+             "physics_rate_hz": "pos",
              "gimbal": "bool", "camera": "bool", "gimbal_rate_dps": "pos", "land_detect_s": "nonneg"},
     "physics": {"mass_kg": "pos", "hover_throttle": "unit", "max_tilt_deg": "pos", "tilt_delay_s": "nonneg",
                 "tilt_tau_s": "pos", "tilt_tau_scale": "pos", "yaw_model": "yaw_model", "yaw_delay_s": "nonneg",
@@ -206,6 +207,7 @@ def load_settings(personality: str, config_dir: str | Path | None = None, overri
     ap = AutopilotConfig(
         physics=pp, params=dict(p["params"]), ready_delay_s=p["ready_delay_s"], home=s["home"],
         home_yaw=math.radians(s["home_heading_deg"]), origin_lat_lon_alt=s["origin_lat_lon_alt"],
+        local_origin=s["local_origin"],
         physics_rate_hz=s["physics_rate_hz"], seed=seed, sysid=sysid, gimbal=s["gimbal"], camera=s["camera"],
         gimbal_rate=math.radians(s["gimbal_rate_dps"]), land_detect_s=p.get("land_detect_s", s["land_detect_s"]),
         extnav_settle_s=p.get("extnav_settle_s", base.extnav_settle_s),
