@@ -109,87 +109,126 @@ def step_command(test: StepTest, since: float, base: AttitudeCommand, yaw0: floa
     return replace(base, thrust=(base.thrust or 0.0) + test.amplitude)
 
 
-async def wait_for_pose(poses: Any, ready_timeout: float, out=sys.stdout):
-    """The vehicle's first pose, waiting up to ``ready_timeout`` s for a booting autopilot
-    (said once)."""
-    try:
-        return await poses.wait(min(5.0, ready_timeout))
-    except TimeoutError:
-        print(f"waiting up to {ready_timeout:g} s for the autopilot's pose (LOCAL_POSITION_NED + ATTITUDE): "
-              "it may still be booting", file=out, flush=True)
-        return await poses.wait(max(0.0, ready_timeout - 5.0))
+class StepProgram:
+    """The step tests as a command program for the runtime's per-drone loop
+    (:attr:`groundstation.runtime.DroneLoop.program`): the conservative hold at ``home``
+    (captured at the first call: the pose then, at ``altitude``), and once :meth:`start`
+    gave the time, each test of ``plan`` in turn; ``on_step`` gets one flight-log record
+    per test as it begins (what the fitters read). ``done`` once the last rest is over."""
+
+    def __init__(self, plan: Sequence[StepTest], hold: Hold, thrust: bool, altitude: float, g: float = 9.80665,
+                 on_step=None, drone: str = "drone") -> None:
+        self.plan, self.hold, self.thrust, self.altitude, self.g = tuple(plan), hold, thrust, altitude, g
+        self.on_step = on_step
+        self.drone = drone
+        self.home: Vec3 | None = None
+        self.yaw = 0.0
+        self.schedule: list[tuple[float, StepTest]] = []
+        self.end: float | None = None
+        self._running: tuple[float, StepTest, float] | None = None  # (t0, test, yaw at its start)
+
+    def start(self, t: float, lead: float = 2.0) -> None:
+        """Schedule the plan from ``t + lead`` (s)."""
+        t_next = t + lead
+        for test in self.plan:
+            self.schedule.append((t_next, test))
+            t_next += test.duration + test.rest
+        self.end = t_next
+
+    def done(self, t: float) -> bool:
+        return self.end is not None and t >= self.end
+
+    def __call__(self, t: float, pose: Pose, velocity: Vec3) -> AttitudeCommand:
+        if self.home is None:
+            self.home = (pose.position[0], pose.position[1], self.altitude)
+            self.yaw = pose.heading
+        cmd = hold_command(t, pose, velocity, self.home, self.yaw, self.hold, self.thrust, self.g)
+        for t0, test in self.schedule:
+            if t0 <= t <= t0 + test.duration + test.rest:
+                if self._running is None or self._running[0] != t0:
+                    self._running = (t0, test, self.yaw)
+                    if self.on_step is not None:
+                        self.on_step({"kind": "step", "t": t, "drone": self.drone, "axis": test.axis,
+                                      "amplitude": test.amplitude, "duration": test.duration,
+                                      "level": test.level})
+                since, yaw0 = t - t0, self._running[2]
+                cmd = step_command(test, since, cmd, yaw0)
+                if test.axis == "yaw_ramp":
+                    self.yaw = yaw0 + test.amplitude * min(since, test.duration)
+                break
+        return cmd
+
+
+async def _until(clock, condition, timeout: float, what: str) -> None:
+    end = clock.now() + timeout
+    while not condition():
+        if clock.now() > end:
+            raise TimeoutError(f"{what} within {timeout:g} s")
+        await clock.sleep(0.05)
 
 
 async def fly_step_tests(url: str, log_path: str | Path, *, config_dir: str | Path | None = None,
                          drone: str = "drone", altitude: float = 1.5, plan: Sequence[StepTest] | None = None,
                          slack: float | None = None, ready_timeout: float = 120.0, hold: Hold | None = None,
                          out=sys.stdout) -> None:
-    """Connect to ``url``, wait for it to be ready, take off ``altitude`` m, fly ``plan``
-    (default: :func:`default_plan`) on the conservative hold, log every tick and step to
-    ``log_path``, land."""
+    """Connect to ``url`` and fly the step tests through the station's own per-drone loop
+    (groundstation/runtime.py: the same take-off, arming, supervisor, setpoint stream and
+    flight log as ``fly``), the drone's pose from its own LOCAL_POSITION_NED/ATTITUDE:
+    wait for it to be ready, take off ``altitude`` m on the conservative hold, fly ``plan``
+    (default: :func:`default_plan`), land; every tick and step in ``log_path``."""
     from dataclasses import replace
 
     from drivers.vehicle import Vehicle
-    from groundstation.control.models import load_control_config
-    from groundstation.flight import VehiclePoses, take_off
-    from groundstation.flightlog import FlightLog, encode_command, encode_pose
+    from groundstation.clock import Clock
+    from groundstation.config import load_config
+    from groundstation.runtime import DroneConfig, Runtime, load_station_config
 
+    base = load_station_config(config_dir)
+    dc = DroneConfig(drone, drone, "", url)
+    cfg = replace(base, drones=(dc,), actors=(), arm_wait=ready_timeout)
+    clock = Clock(1.0)
     vehicle = await Vehicle.connect(url, config_dir=config_dir, timeout=10.0)
-    poses = VehiclePoses(vehicle)
     try:
-        thrust = vehicle.dialect.name == "px4" or bool(getattr(vehicle.dialect, "thrust_is_thrust", False))
-        ap = vehicle.dialect.name if vehicle.dialect.name in ("ardupilot", "px4") else None
-        cfg = load_control_config(config_dir, ap)
-        hold = hold or Hold(hover=cfg.hover_thrust)
-        plan = tuple(plan if plan is not None else default_plan(thrust))
-        clock = vehicle.transport.clock
-        await wait_for_pose(poses, ready_timeout, out)
-        with FlightLog(log_path, {"what": "identification step tests", "url": url, "drone": drone,
-                                  "autopilot": vehicle.dialect.name}, t=clock()) as log:
-            await take_off(vehicle, poses, altitude, ready_timeout=ready_timeout)
-            print(f"took off to {altitude:g} m; flying {len(plan)} step tests on the conservative hold",
-                  file=out, flush=True)
-            here = poses.pose
-            home, yaw = tuple(here.position), here.heading
-            schedule, t_next = [], clock() + 2.0
-            for test in plan:
-                schedule.append((t_next, test))
-                t_next += test.duration + test.rest
-            end = t_next
-            state = {"yaw": yaw}
-            async with vehicle.attitude_stream(slack=slack) as stream:
-                first, mode = True, None
-                while clock() < end:
-                    now = clock()
-                    pose, vel = poses.pose, poses.velocity or (0.0, 0.0, 0.0)
-                    cmd = hold_command(now, pose, vel, home, state["yaw"], hold, thrust, cfg.g)
-                    for t0, test in schedule:
-                        if t0 <= now <= t0 + test.duration + test.rest:
-                            if (t0, test) not in state.get("done", ()):
-                                state.setdefault("done", set()).add((t0, test))
-                                state["yaw0"] = state["yaw"]
-                                log.append({"kind": "step", "t": now, "drone": drone, "axis": test.axis,
-                                            "amplitude": test.amplitude, "duration": test.duration,
-                                            "level": test.level})
-                                state["t0"] = now
-                            cmd = step_command(test, now - state["t0"], cmd, state["yaw0"])
-                            if test.axis == "yaw_ramp":
-                                state["yaw"] = state["yaw0"] + test.amplitude * min(now - state["t0"], test.duration)
-                            break
-                    stream.send(cmd)
-                    log.append({"kind": "tick", "t": now, "drone": drone, "pose": encode_pose(pose),
-                                "command": encode_command(cmd)})
-                    if first:  # the mode is asked for while the stream runs (it must not wait)
-                        mode = asyncio.ensure_future(vehicle.set_mode(vehicle.dialect.attitude_mode))
-                        first = False
-                    elif mode is not None and mode.done():
-                        mode.result()  # a refused mode change ends the flight with its reason
-                        mode = None
-                    await asyncio.sleep(max(0.0, cfg.dt - (clock() - now)))
-            await vehicle.land()
-    finally:
-        poses.close()
+        rt = Runtime(cfg, load_config(config_dir), clock, config_dir=None if config_dir is None else str(config_dir),
+                     log_path=Path(log_path), stream_slack=4.0 if slack is None else slack,
+                     meta={"what": "identification step tests", "url": url, "drone": drone,
+                           "autopilot": vehicle.dialect.name})
+    except BaseException:
         await vehicle.close()
+        raise
+    d = rt.add_drone(dc, vehicle)
+    thrust = d.control_config.thrust_mode
+    program = StepProgram(plan if plan is not None else default_plan(thrust),
+                          hold or Hold(hover=d.control_config.hover_thrust), thrust, altitude, d.control_config.g,
+                          on_step=rt.flightlog.append if rt.flightlog is not None else None, drone=drone)
+    rt.vehicle_pose = {drone}
+    try:
+        await rt.start()
+        posed = lambda: drone in rt.world(clock.now()).bodies  # noqa: E731
+        try:
+            await _until(clock, posed, min(5.0, ready_timeout), "no pose")
+        except TimeoutError:
+            print(f"waiting up to {ready_timeout:g} s for the autopilot's pose (LOCAL_POSITION_NED + ATTITUDE): "
+                  "it may still be booting", file=out, flush=True)
+            await _until(clock, posed, ready_timeout, "no LOCAL_POSITION_NED + ATTITUDE from the vehicle")
+        d.program = program
+        reply = await rt.execute(f"takeoff {altitude:g}", drone)
+        if not reply.ok:
+            raise RuntimeError(reply.message)
+        height = lambda: (p := d.drone_pose(rt.world(clock.now()))) is not None and p.position[2] >= altitude - 0.15  # noqa: E731
+        await _until(clock, height, 20.0, f"not at {altitude:g} m")
+        print(f"took off to {altitude:g} m; flying {len(program.plan)} step tests on the conservative hold",
+              file=out, flush=True)
+        program.start(clock.now())
+        await _until(clock, lambda: program.done(clock.now()) or d.phase != "flying",
+                     (program.end or 0.0) - clock.now() + 5.0, "the step tests did not end")
+        if d.phase != "flying":
+            raise RuntimeError(f"the flight ended before the step tests did ({d.safety_label}: "
+                               f"{rt.events[-1][3] if rt.events else ''})")
+        await rt.execute("land", drone)
+        await _until(clock, lambda: d.phase == "ground", 30.0, "not landed and disarmed")
+    finally:
+        await rt.stop()
 
 
 def fly_from_cli(args: argparse.Namespace) -> int:

@@ -198,6 +198,10 @@ class DroneLoop:
         self.control_config = replace(ccfg, dt=1.0 / station.cfg.rate_hz)
         self.controller = make_controller(self.control_config)
         self.response = self._new_response()
+        #: a command program that flies instead of planner, navigator and controller (the
+        #: identification's step tests on their model-free hold: identify_flight.py);
+        #: (t s, pose, velocity m/s) -> AttitudeCommand. Supervisor, stream, log: the same.
+        self.program: Callable[[float, Pose, Vec3], AttitudeCommand] | None = None
         self.estimator: StateEstimator | None = None
         self.stream: Any = None
         self.phase = "ground"  # ground | flying | landing
@@ -383,9 +387,13 @@ class DroneLoop:
                 self.estimator = StateEstimator(self.control_config, pose)
             if decision == "fly" and self.estimator is not None:
                 try:
-                    setpoint, accel, goal = self._navigate(t, world)
-                    est = self.estimator.step(t, self.last_command, pose)
-                    command = self.controller.command(t, est, setpoint, accel)
+                    if self.program is not None and pose is not None:
+                        self.estimator.step(t, self.last_command, pose)
+                        command = self.program(t, pose, world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0)))
+                    else:
+                        setpoint, accel, goal = self._navigate(t, world)
+                        est = self.estimator.step(t, self.last_command, pose)
+                        command = self.controller.command(t, est, setpoint, accel)
                     self.failure = None
                 except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
                     self.failure = f"{type(exc).__name__}: {exc}"

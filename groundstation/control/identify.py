@@ -764,7 +764,7 @@ def log_responses(records: Sequence[Mapping], drone: str | None = None, source: 
     elif drone not in names:
         raise ValueError(f"no tick records of drone {drone!r} (the log has {', '.join(names) or 'none'})")
     header = next((r for r in records if r.get("kind") == "header"), {})
-    ap = str(header.get("autopilot") or "ardupilot")
+    ap = str(header.get("autopilot") or dict(header.get("meta") or {}).get("autopilot") or "ardupilot")
     if ap not in AUTOPILOTS:
         ap = "ardupilot"
     ticks = sorted((r for r in records if r.get("kind") == "tick" and r.get("drone") == drone), key=lambda r: r["t"])
