@@ -573,3 +573,51 @@ def test_px4_arming_in_offboard_keeps_the_live_stream():
     r.run(0.02)  # one physics step before the next setpoint arrives
     assert r.ap.custom_mode == PX4_OFFBOARD and not r.ap.failsafe
     assert "Failsafe activated" not in r.texts()
+
+
+def _px4_land_timeline(r, seconds):
+    """Seconds from now to the first touch-down (truth on the floor), each STATUSTEXT and
+    the disarm, stepping 20 ms."""
+    t_ref, ev = r.t, {}
+    while r.t < t_ref + seconds:
+        n0 = len(r.sent)
+        r.run(0.02)
+        for m in r.sent[n0:]:
+            if m.get_type() == "STATUSTEXT":
+                ev.setdefault(m.text, r.t - t_ref)
+        if r.ap.state.landed:
+            ev.setdefault("touchdown", r.t - t_ref)
+        if not r.ap.armed:
+            ev.setdefault("disarmed", r.t - t_ref)
+    return ev
+
+
+@pytest.mark.parametrize("path", ["setpoint_loss", "nav_land"])
+def test_px4_disarms_com_disarm_land_after_the_land_detector(path):
+    """AUTO.LAND from a 1.5 m OFFBOARD hover, by the offboard-loss failsafe or by a NAV_LAND
+    (with NaN params, as the station sends it): "Landing detected" land_detect_s after the
+    touch-down, then "Disarmed by landing" COM_DISARM_LAND (2 s) after that, and disarmed.
+    Recorded (px4-sih README "Setpoint loss", times after the last setpoint): touch-down
+    3.66 s, "Landing detected" 8.00 s (4.34 s later), "Disarmed by landing" 10.03 s (2.03 s
+    later); the NAV_LAND path is the same land detector and the same delay."""
+    r = px4_offboard_armed()
+    r.run(1.0, px4_stream(r, 0.7), every=0.02)  # real thrust: a PD on height holds 1.5 m
+    r.run(6.0, lambda: r.setpoint(0.491 + max(-0.1, min(0.1, 0.05 * (1.5 - r.z) - 0.08 * r.vz))), every=0.02)
+    assert abs(r.z - 1.5) < 0.1 and abs(r.vz) < 0.1
+    if path == "nav_land":
+        r.run(0.02, px4_stream(r, 0.5), every=0.02)
+        assert r.ack(mav.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
+    ev = _px4_land_timeline(r, 14.0)
+    assert ("Failsafe activated" in ev) == (path == "setpoint_loss")
+    assert ev["Landing detected"] - ev["touchdown"] == pytest.approx(r.ap.cfg.land_detect_s, abs=0.05)
+    assert ev["Disarmed by landing"] - ev["Landing detected"] == pytest.approx(r.ap.p("COM_DISARM_LAND"), abs=0.05)
+    assert ev["disarmed"] == pytest.approx(ev["Disarmed by landing"], abs=0.02)
+    assert not r.ap.armed
+    if path == "setpoint_loss":  # the recorded times, within the fidelity test's tolerances
+        assert ev["touchdown"] == pytest.approx(3.66, abs=0.3)
+        assert ev["Landing detected"] == pytest.approx(8.00, abs=0.5)
+        assert ev["Disarmed by landing"] == pytest.approx(10.03, abs=0.5)
+    else:  # no offboard loss first: the descent starts at once, so earlier by ~1.2 s
+        assert ev["Disarmed by landing"] == pytest.approx(10.03 - 1.2, abs=0.5)
+    r.run(3.0)
+    assert r.texts().count("Disarmed by landing") == 1 and not r.ap.armed

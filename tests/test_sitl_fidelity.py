@@ -49,30 +49,35 @@ ERRORS: dict[str, dict[str, dict[str, tuple[float, float]]]] = {"ardupilot": {},
 # may differ by up to 2 quanta = 0.04 s before any model error.
 Q = 0.02
 TOL = {
-    # yaw steps: the one-stage fits in the READMEs leave RMS 0.73-1.23 deg (ArduCopter) and
-    # 0.49-4.14 deg (PX4) per step; the fake integrates that fit at 250 Hz with input delay and
-    # starts from the recorded yaw, so its per-step RMS may exceed the fit's by the start offset
-    # and the 20 ms sampling: 2x the fit's worst step plus 0.5 deg.
-    "yaw_rms_deg": {"ardupilot": 2 * 1.23 + 0.5, "px4": 2 * 4.14 + 0.5},
+    # yaw steps: ArduCopter's fake is the two-stage model (shaped target, then tracking) fitted
+    # by least squares on these very replays (six steps and the eight ramp/ff tests together):
+    # it leaves 0.41-0.87 deg per step; 2x that worst step plus 0.25 deg for the start offset
+    # and the 20 ms sampling. PX4: the one-stage cascade fit leaves 0.49-4.14 deg per step in
+    # the README; 2x its worst step plus 0.5 deg.
+    "yaw_rms_deg": {"ardupilot": 2 * 0.87 + 0.25, "px4": 2 * 4.14 + 0.5},
     # dead time / t63 / t90 of the yaw steps: fit residual (ArduCopter 1 % of the step ~
     # 0.02 s at the steepest part; PX4 up to 4 % ~ 0.05 s) plus 2 quanta.
     "yaw_time_s": {"ardupilot": 0.02 + 2 * Q, "px4": 0.06 + 2 * Q},
-    # overshoot (points of %): the one-stage forms get the 4-10 % (ArduCopter) within ~3
-    # points; PX4's 12-27 % is from an underdamped loop the cascade fit reproduces within ~8.
-    "yaw_overshoot_pct": {"ardupilot": 4.0, "px4": 9.0},
-    # peak yaw rate: the fitted acceleration limit A (254 vs 268-286 deg/s^2 measured) makes
-    # the peak ~sqrt(A/A_meas) lower: up to 6 %; PX4's R 164 vs 170 measured: 4 %; + 5 deg/s of
-    # 50 Hz differentiation noise (PX4's gyro is noisier: 10).
-    "yaw_peak_rate_rel": {"ardupilot": 0.18, "px4": 0.12},
-    # (ArduCopter: the fitted rate lag tr 0.051 s is shorter than the real rate loop's, so the
-    # fake's rate peaks 9-15 % above the recorded 91-200 deg/s while its angle stays within
-    # ~1 deg: the fit was on the angle, not on the rate.)
-    # yaw-rate tests: the step fit was not fitted to them; the lag behind the ramp at the end
-    # is the check the README names (ArduCopter ramp 0.25-0.27 s, ff 0.09 s; PX4 ramp 0.39 s,
-    # ff ~0). The fake's "shaped" form lags a ramp by L + 1/Kp; see FIDELITY.md.
-    "ramp_lag_s": {"ardupilot": 0.15, "px4": 0.06},
-    "ff_lag_s": {"ardupilot": 0.10, "px4": 0.07},
-    "rate_lag_s": {"ardupilot": 0.15, "px4": 0.35},  # PX4: 0.56-0.80 s between the four tests
+    # overshoot (points of %): the two-stage fit gets ArduCopter's 3-10 % within 1.1 points
+    # (3 allowed); PX4's 12-27 % is from an underdamped loop the cascade fit reproduces within ~8.
+    "yaw_overshoot_pct": {"ardupilot": 3.0, "px4": 9.0},
+    # peak yaw rate: ArduCopter's fitted target acceleration (236 deg/s^2, where the target
+    # alone shows 270.6) and the tracking's damping leave the peak -5..+2 % of the recorded
+    # 91-200 deg/s, + 5 deg/s of 50 Hz differentiation noise: 10 %. PX4's R 164 vs 170
+    # measured: 4 %, + 10 deg/s of its noisier gyro: 12 %.
+    "yaw_peak_rate_rel": {"ardupilot": 0.10, "px4": 0.12},
+    # yaw-rate tests: the lag behind a perfect ramp at the end of the 2 s (README "yaw behind
+    # the ramp at the end": ArduCopter ramp 0.25-0.27 s, ff 0.09 s, rate 0.15-0.20 s; PX4 ramp
+    # 0.35 s, ff ~0). ArduCopter: the ramps and ff were part of the two-stage fit, which
+    # leaves 0.00-0.011 s (ramp) and 0.006-0.017 s (ff) there; the lag is read from one
+    # sample (the last), so + 1 quantum and a margin: 0.04 s. (With the one-stage "shaped"
+    # form the ramp lag was L + 1/Kp = 0.36 s and ff 0.17 s; the tolerance was 0.15 / 0.10 s
+    # then: test_a_perturbed_fake_fails shows that form now fails.) `rate` (body rates only)
+    # was not fitted: the target integrates the slewed rate, lag r/(2A) + tracking, 0.155 /
+    # 0.145-0.149 s at 30 deg/s and 0.22 / 0.20 s at 60 deg/s: 0.02 s + 1.5 quanta = 0.05 s.
+    "ramp_lag_s": {"ardupilot": 0.04, "px4": 0.06},
+    "ff_lag_s": {"ardupilot": 0.04, "px4": 0.07},
+    "rate_lag_s": {"ardupilot": 0.05, "px4": 0.35},  # PX4: 0.56-0.80 s between the four tests
     # tilt: FOPDT fits leave 0.03-0.05 s spread of the delay between steps; + 2 quanta.
     "tilt_t63_s": {"ardupilot": 0.02 + 2 * Q, "px4": 0.04 + 2 * Q},
     # acceleration per degree: the drag fit's RMS 0.031 / 0.035 m/s^2 over a ~0.7-1.5 m/s^2
@@ -414,13 +419,33 @@ def test_px4_setpoint_loss():
     assert abs(touchdown - fits["setpoint_loss"]["touchdown_after_s"]) <= TOL["loss_descent_s"]
 
 
+# ArduCopter's former one-stage yaw fit (README "One-stage fits", the first form)
+ONE_STAGE = {"yaw_model": "shaped", "yaw_delay_s": 0.166, "yaw_kp": 5.24, "yaw_accel_max_dps2": 254.0,
+             "yaw_tr_s": 0.051}
+
+
 @pytest.mark.parametrize("kind, name, knob", [("ardupilot", "yaw_step_+90", {"yaw_lag_scale": 1.3}),
                                               ("px4", "yaw_step_+90", {"yaw_lag_scale": 1.3}),
-                                              ("px4", "tilt_roll_+10", {"tilt_tau_scale": 1.5})])
+                                              ("px4", "tilt_roll_+10", {"tilt_tau_scale": 1.5}),
+                                              ("ardupilot", "yaw_rate_ramp_+30", ONE_STAGE),
+                                              ("ardupilot", "yaw_rate_ff_+60", ONE_STAGE),
+                                              ("ardupilot", "yaw_rate_ramp_-60", {"yaw_track_ff": 0.3})])
 def test_a_perturbed_fake_fails(kind, name, knob):
-    """The comparison can fail: 30 % slower yaw / 50 % slower tilt is outside the tolerances."""
+    """The comparison can fail: 30 % slower yaw / 50 % slower tilt is outside the tolerances,
+    and so are ArduCopter's one-stage yaw (its ramp lag L + 1/Kp) and a two-stage tracking
+    with less of the target's rate fed forward."""
     t0, win, samples, _, _ = replay(kind, name, knob)
-    if "yaw" in name:
+    if "yaw_rate" in name:
+        variant, r_cmd = name.split("_")[2], float(name.split("_")[3])
+        ramp_rate = r_cmd / recording(kind)[4]
+        pairs = [(r, s) for r, s in zip(win, samples) if 0.0 <= s["t"] <= 2.0 * recording(kind)[4]]
+        rec = unwrap([r["yaw_deg"] for r, _ in pairs])
+        fake = unwrap([fake_yaw_ned_deg(s["state"]) for _, s in pairs])
+        t_end = pairs[-1][1]["t"]
+        lag_rec = (rec[0] + ramp_rate * t_end - rec[-1]) / ramp_rate
+        lag_fake = (fake[0] + ramp_rate * t_end - fake[-1]) / ramp_rate
+        assert abs(lag_fake - lag_rec) > TOL[f"{variant}_lag_s"][kind], (lag_fake, lag_rec)
+    elif "yaw" in name:
         after = [(r, s) for r, s in zip(win, samples) if 0.0 <= s["t"] <= 4.0]
         rec = unwrap([r["yaw_deg"] for r, _ in after])
         fake = unwrap([fake_yaw_ned_deg(s["state"]) for _, s in after])

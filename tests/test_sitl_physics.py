@@ -192,3 +192,27 @@ def test_battery_drains_with_thrust():
     fly(q2, Demand(throttle=0.0), 60.0)  # falls, lands, motors idle
     assert hover_used > 2 * (1.0 - q2.state.soc) > 0
     assert q.voltage < q2.voltage
+
+
+@pytest.mark.parametrize("scale", [1.0, 2.0])
+@pytest.mark.parametrize("form", ["ramp", "ff", "rates_only"])
+def test_two_stage_yaw_trails_a_ramp_as_its_structure_says(form, scale):
+    """ArduCopter's two-stage yaw on a 30 deg/s ramp, steady lag (s) behind the command:
+    quaternion only, the target trails by tc (its sqrt controller is linear there) and the
+    tracking by 2 zr (1 - kff)/wr; with the rate fed forward the target trails by nothing;
+    body rate alone, the target's rate is slewed at A so it ends r/(2A) behind. All after the
+    start delay L, and all times yaw_lag_scale (the knob time-scales the whole loop)."""
+    p = replace(QUIET, yaw_model="two_stage", yaw_lag_scale=scale)
+    assert p.yaw_model == PhysicsParams().yaw_model  # the default is ArduCopter's fitted model
+    q = airborne(p)
+    r = math.radians(30.0) / scale  # the same ramp, time-scaled
+    t = 0.0
+    for _ in range(int(round(4.0 * scale / DT))):
+        t += DT
+        q.step(Demand(yaw=frames.wrap_pi(r * t), yaw_rate=0.0 if form == "ramp" else r,
+                      yaw_rates_only=form == "rates_only", throttle=p.hover_throttle), DT)
+    lag = frames.wrap_pi(r * t - q.state.yaw) / r
+    track = 2.0 * p.yaw_zr * (1.0 - p.yaw_track_ff) / p.yaw_wr
+    target = {"ramp": p.yaw_tc, "ff": 0.0, "rates_only": r * scale / (2.0 * p.yaw_accel_max)}[form]
+    # the semi-implicit Euler steps (rate first, then angle; target, then airframe) lead by 2 dt
+    assert lag == pytest.approx(scale * (p.yaw_delay + target + track) - 2 * DT, abs=0.005)

@@ -850,7 +850,8 @@ class ArduCopter(Autopilot):
                     t = _clamp(sp.thrust, 0.0, 1.0)
                     vz = (t - 0.5) * 2.0 * up if t >= 0.5 else -(0.5 - t) * 2.0 * dn
                     throttle = self.climb(vz, dt)
-                return Demand(roll, pitch, sp.yaw, sp.yaw_rate if sp.rates_used else 0.0, throttle)
+                return Demand(roll, pitch, sp.yaw, sp.yaw_rate if sp.rates_used else 0.0, throttle,
+                              yaw_rates_only=sp.rates_used and not sp.attitude_used)
             if self.takeoff_alt is not None:
                 roll, pitch = self.goto(self.hold_pos, 1.0)
                 if not self.flying:

@@ -11,7 +11,13 @@ recorded real ones (tests/data/autopilot/*/README.md, checked by tests/test_sitl
   fitted forms: ``"shaped"`` (ArduCopter's acceleration-limited input shaping:
   ``w_c = ff + sign(e)*min(R, Kp|e|, sqrt(2A|e|))``, ``w' = clamp((w_c - w)/tr, +-A)``) or
   ``"cascade"`` (PX4: ``w_c = clamp(ff + Kp e, +-R)``, a second-order rate loop
-  ``w'' = wr^2 (w_c - w) - 2 zr wr w'`` with ``|w'| <= A``).
+  ``w'' = wr^2 (w_c - w) - 2 zr wr w'`` with ``|w'| <= A``) or ``"two_stage"`` (ArduCopter's
+  real structure, README "Two-stage fit"): an open-loop shaped *target* (ArduPilot's input
+  shaping: desired rate = ff + sqrt-controller of the remaining error, linear gain 1/tc inside
+  A tc^2, ``sqrt(2A(|e| - A tc^2/2))`` outside, limited to R; the target rate slewed at <= A),
+  then the airframe following that target as a second-order tracking
+  ``yaw'' = wr^2 (target - yaw) + 2 zr wr (kff target_rate - yaw')``: kff < 1 because the
+  real rate loop needs a rate error to hold a turn, so a ramp is trailed by 2 zr (1 - kff)/wr.
 * Collective thrust goes through a first-order motor lag; drag is linear plus quadratic on
   the air-relative velocity; the ground is a contact (no sinking, Coulomb friction, a
   landed flag); wind is a constant plus seeded Ornstein-Uhlenbeck gusts; what is *reported*
@@ -38,7 +44,7 @@ from groundstation import frames
 
 G = 9.80665  # m/s^2
 Vec3 = tuple[float, float, float]
-YAW_MODELS = ("shaped", "cascade")
+YAW_MODELS = ("shaped", "cascade", "two_stage")
 HALF_TURN_BAND = math.radians(0.5)  # a yaw step this close to 180 deg takes the tie direction
 
 
@@ -53,14 +59,16 @@ class PhysicsParams:
     max_tilt: float = math.radians(35.0)  # rad
     tilt_delay: float = 0.04  # s, dead time from the target to the thrust vector's first motion
     tilt_tau: float = 0.14  # s, first-order time constant of the thrust vector
-    yaw_model: str = "shaped"  # "shaped" (ArduCopter) or "cascade" (PX4), see the module docstring
-    yaw_delay: float = 0.166  # s, input dead time of the yaw loop
+    yaw_model: str = "two_stage"  # "two_stage" (ArduCopter), "shaped" or "cascade" (PX4), see the module docstring
+    yaw_delay: float = 0.023  # s, input dead time of the yaw loop
     yaw_kp: float = 5.24  # 1/s, linear gain from yaw error to yaw-rate demand
     yaw_rate_max: float = 0.0  # rad/s, limit of the yaw-rate demand; 0 = none (ATC_RATE_Y_MAX 0)
-    yaw_accel_max: float = math.radians(254.0)  # rad/s^2
+    yaw_accel_max: float = math.radians(236.2)  # rad/s^2
     yaw_tr: float = 0.051  # s, "shaped": time constant of the rate following its demand
-    yaw_wr: float = 5.28  # rad/s, "cascade": natural frequency of the rate loop
-    yaw_zr: float = 0.86  # "cascade": damping ratio of the rate loop
+    yaw_wr: float = 4.46  # rad/s, "cascade": natural frequency of the rate loop; "two_stage": of the tracking
+    yaw_zr: float = 0.62  # "cascade": damping ratio of the rate loop; "two_stage": of the tracking
+    yaw_tc: float = 0.154  # s, "two_stage": input time constant of the shaped target (ATC_INPUT_TC)
+    yaw_track_ff: float = 0.73  # "two_stage": share of the target's rate fed forward to the tracking
     yaw_tie: int = -1  # NED sense a 180 deg step turns: -1 yaw decreasing (ArduCopter 6 of 6)
     yaw_lag_scale: float = 1.0  # >1: the yaw response that many times slower (time-scaled)
     tilt_tau_scale: float = 1.0  # multiplies tilt_tau
@@ -118,6 +126,9 @@ class Demand:
     yaw: float = 0.0
     yaw_rate: float = 0.0
     throttle: float = 0.0
+    #: the yaw is a body-rate command only (type_mask 128): the "two_stage" target integrates
+    #: that rate, slewed at A, with no angle error to catch up (ArduCopter's rate input)
+    yaw_rates_only: bool = False
 
 
 def _clamp(v: float, lo: float, hi: float) -> float:
@@ -200,12 +211,14 @@ class Quad:
         self._yaw_u = s.yaw  # unwrapped yaw, rad ENU
         self._yaw_acc = 0.0  # rad/s^2
         self._yaw_rate = s.yaw_rate  # rad/s ENU
+        self._tgt_u = s.yaw  # "two_stage": the shaped target, unwrapped, rad ENU
+        self._tgt_rate = s.yaw_rate  # rad/s ENU
         self._cmd_u = s.yaw  # unwrapped commanded yaw, rad ENU
         self._cmd_last = s.yaw  # the last (wrapped) commanded yaw
         self._h = thrust_direction(s.roll, s.pitch, s.yaw)  # thrust vector, horizontal (east, north)
         self._yaw_delay.clear()
         self._tilt_delay.clear()
-        self._yaw_delay.push(-math.inf, (self._cmd_u, 0.0))  # what was asked before: the present state
+        self._yaw_delay.push(-math.inf, (self._cmd_u, 0.0, False))  # what was asked before: the present state
         self._tilt_delay.push(-math.inf, self._h)
 
     def _mirror(self, d: Demand) -> Demand:
@@ -217,20 +230,26 @@ class Quad:
             return d
         return replace(d, roll=-d.roll, yaw=frames.wrap_pi(math.pi - d.yaw), yaw_rate=-d.yaw_rate)
 
-    def _yaw_step(self, yaw_cmd: float, ff: float, dt: float) -> None:
+    def _yaw_step(self, yaw_cmd: float, ff: float, dt: float, rates_only: bool = False) -> None:
         """One step of the fitted yaw loop on the (already delayed) unwrapped command (rad)
-        and rate feed-forward (rad/s). yaw_lag_scale k time-scales it: gains /k, limits on the
-        rate /k and on the acceleration /k^2, time constants *k (the delay is scaled outside)."""
+        and rate feed-forward (rad/s); ``rates_only``: the command is that rate alone. yaw_lag_scale k time-scales it: gains and natural
+        frequencies /k, limits on the rate /k and on the acceleration /k^2, time constants *k
+        (the delay is scaled outside), so a step response is the same curve k times slower."""
         p, k = self.p, self.p.yaw_lag_scale
-        e = yaw_cmd - self._yaw_u
         w = self._yaw_rate
         r_max = p.yaw_rate_max / k if p.yaw_rate_max > 0.0 else math.inf
         a_max = p.yaw_accel_max / (k * k)
-        if p.yaw_model == "shaped":
+        if p.yaw_model == "two_stage":
+            self._target_step(yaw_cmd, ff, dt, r_max, a_max, p.yaw_tc * k, rates_only)
+            wr = p.yaw_wr / k
+            acc = wr * wr * (self._tgt_u - self._yaw_u) + 2.0 * p.yaw_zr * wr * (p.yaw_track_ff * self._tgt_rate - w)
+        elif p.yaw_model == "shaped":
+            e = yaw_cmd - self._yaw_u
             mag = min(r_max, p.yaw_kp / k * abs(e), math.sqrt(2.0 * a_max * abs(e)))
             w_c = ff + math.copysign(mag, e)
             acc = _clamp((w_c - w) / (p.yaw_tr * k), -a_max, a_max)
         else:
+            e = yaw_cmd - self._yaw_u
             wr = p.yaw_wr / k
             w_c = _clamp(ff + p.yaw_kp / k * e, -r_max, r_max)
             jerk = wr * wr * (w_c - w) - 2.0 * p.yaw_zr * wr * self._yaw_acc
@@ -239,6 +258,27 @@ class Quad:
         w += acc * dt
         self._yaw_u += w * dt
         self._yaw_rate = w
+
+    def _target_step(self, yaw_cmd: float, ff: float, dt: float, r_max: float, a_max: float, tc: float,
+                     rates_only: bool = False) -> None:
+        """"two_stage": one step of ArduPilot's open-loop input shaping of the yaw target
+        (rad, rad/s, s): the desired rate is the feed-forward ``ff`` (the command's own rate:
+        a moving command is tracked without a standing error) plus the sqrt controller of the
+        remaining error (gain 1/tc within A tc^2 of the command, sqrt(2A(|e| - A tc^2/2))
+        beyond: it can always stop at A), never more than would cross the command in one step,
+        limited to R; the target's rate moves towards it at most A dt per step. ``rates_only``
+        (body rates alone): the desired rate is ``ff`` and nothing else, so a rate command
+        ends r/(2A) behind a perfect ramp (the README's `rate` variant: 0.15-0.20 s in all)."""
+        if rates_only:
+            desired = _clamp(ff, -r_max, r_max)
+        else:
+            e = yaw_cmd - self._tgt_u
+            lin = a_max * tc * tc
+            mag = abs(e) / tc if abs(e) <= lin else math.sqrt(2.0 * a_max * (abs(e) - 0.5 * lin))
+            mag = min(mag, abs(e) / dt)
+            desired = _clamp(ff + math.copysign(mag, e), -r_max, r_max)
+        self._tgt_rate += _clamp(desired - self._tgt_rate, -a_max * dt, a_max * dt)
+        self._tgt_u += self._tgt_rate * dt
 
     def step(self, d: Demand, dt: float) -> QuadState:
         """Advance by ``dt`` seconds under demand ``d``; returns the new truth."""
@@ -255,7 +295,7 @@ class Quad:
         # vector (roll/pitch about the *target* yaw), tilt-limited; both through dead times.
         self._cmd_u += wrap_tie(d.yaw - self._cmd_last, p.yaw_tie)
         self._cmd_last = d.yaw
-        self._yaw_delay.push(self._t, (self._cmd_u, d.yaw_rate))
+        self._yaw_delay.push(self._t, (self._cmd_u, d.yaw_rate, d.yaw_rates_only))
         hx, hy = thrust_direction(d.roll, d.pitch, d.yaw)
         n, lim = math.hypot(hx, hy), math.sin(p.max_tilt)
         if n > lim:
@@ -264,13 +304,13 @@ class Quad:
         # Attitude loops (the ground holds the airframe level while it rests on it).
         if s.landed:
             self._h = (0.0, 0.0)
-            self._yaw_acc = self._yaw_rate = 0.0
+            self._yaw_acc = self._yaw_rate = self._tgt_rate = 0.0
             self._yaw_delay.clear()
-            self._cmd_u = self._yaw_u = s.yaw
-            self._yaw_delay.push(self._t, (self._cmd_u, 0.0))
+            self._cmd_u = self._yaw_u = self._tgt_u = s.yaw
+            self._yaw_delay.push(self._t, (self._cmd_u, 0.0, False))
         else:
-            yaw_cmd, ff = self._yaw_delay.get(self._t - p.yaw_delay * p.yaw_lag_scale)
-            self._yaw_step(yaw_cmd, ff, dt)
+            yaw_cmd, ff, rates_only = self._yaw_delay.get(self._t - p.yaw_delay * p.yaw_lag_scale)
+            self._yaw_step(yaw_cmd, ff, dt, rates_only)
             tx, ty = self._tilt_delay.get(self._t - p.tilt_delay)
             a = 1.0 - math.exp(-dt / (p.tilt_tau * p.tilt_tau_scale))
             self._h = (self._h[0] + (tx - self._h[0]) * a, self._h[1] + (ty - self._h[1]) * a)
