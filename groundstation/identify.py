@@ -24,7 +24,7 @@ import io
 import json
 import sys
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 from groundstation.control.identify import (AUTOPILOTS, Decision, Fit, Responses, decide, fit_all,
                                             recording_responses, toml_number, update_toml)

@@ -202,6 +202,12 @@ class DroneLoop:
         #: identification's step tests on their model-free hold: identify_flight.py);
         #: (t s, pose, velocity m/s) -> AttitudeCommand. Supervisor, stream, log: the same.
         self.program: Callable[[float, Pose, Vec3], AttitudeCommand] | None = None
+        #: a reference that flies instead of planner and navigator (bench tests of the
+        #: controller through MAVLink): t (s) -> (NavSetpoint, reference acceleration m/s^2)
+        self.reference: Callable[[float], tuple[NavSetpoint, Vec3]] | None = None
+        #: what the estimator is given of the drone's pose (latency, noise, loss tests):
+        #: (t s, pose or None) -> pose or None; the supervisor still sees the real mocap
+        self.pose_filter: Callable[[float, Pose | None], Pose | None] | None = None
         self.estimator: StateEstimator | None = None
         self.stream: Any = None
         self.phase = "ground"  # ground | flying | landing
@@ -387,12 +393,13 @@ class DroneLoop:
                 self.estimator = StateEstimator(self.control_config, pose)
             if decision == "fly" and self.estimator is not None:
                 try:
+                    seen = self.pose_filter(t, pose) if self.pose_filter is not None else pose
                     if self.program is not None and pose is not None:
-                        self.estimator.step(t, self.last_command, pose)
+                        self.estimator.step(t, self.last_command, seen)
                         command = self.program(t, pose, world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0)))
                     else:
                         setpoint, accel, goal = self._navigate(t, world)
-                        est = self.estimator.step(t, self.last_command, pose)
+                        est = self.estimator.step(t, self.last_command, seen)
                         command = self.controller.command(t, est, setpoint, accel)
                     self.failure = None
                 except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
@@ -530,6 +537,10 @@ class DroneLoop:
 
     def _navigate(self, t: float, world: WorldState) -> tuple[NavSetpoint, Vec3, Any]:
         st = self.station
+        if self.reference is not None:
+            sp, accel = self.reference(t)
+            self.progress = None
+            return replace(sp, t=t), accel, None
         if self.transition is None:
             sp = self.hold_at or hover_setpoint(t, self.estimator.state().position, self.estimator.state().course)
             self.progress = None

@@ -1,19 +1,19 @@
 """The servo control closed through MAVLink on the SITL fake, for both controllers.
 
 The fake runs as its own process (``python -m fakes.sitl``: in this process its physics
-would stall our event loop 100-240 ms through the GIL), in real time. The drivers
-connect over TCP on 127.0.0.1, arm and take off as they do (GUIDED + NAV_TAKEOFF, then
-GUIDED_NOGPS; PX4: AUTO.TAKEOFF, then OFFBOARD), and :class:`ControlLoop` runs estimator
-and controller at 50 Hz through ``vehicle.attitude_stream``. Mocap is the vehicle's own
-LOCAL_POSITION_NED + ATTITUDE, which on the fake is the airframe's truth plus its noise
-(3 mm, 0.1 deg); latency, noise and loss are put on that pose before the controller gets
-it, and errors are scored on the pose as it came. The airframe is the fake's (4 Hz
-attitude loop, motor lag, quadratic drag), not the controller's model; the model is the
-committed one identified on it (config/control.toml).
+would stall our event loop 100-240 ms through the GIL), in real time. The station flies it
+through its one per-drone loop (groundstation/runtime.py DroneLoop: the same take-off,
+arming, supervisor, setpoint stream as ``fly``), with a bench reference
+(``DroneLoop.reference``) in place of planner and navigator. Mocap is the vehicle's own
+LOCAL_POSITION_NED + ATTITUDE (``--drone-pose vehicle``), which on the fake is the
+airframe's truth plus its noise; latency, noise and loss are put on the pose the estimator
+gets (``DroneLoop.pose_filter``), and errors are scored on the pose as it came. The
+airframe is the fake's, fitted to the recorded real autopilots, not the controller's
+model; the model is the one the runtime picks for the autopilot.
 
 Each controller flies one flight with every manoeuvre in turn; the ArduPilot flights of
 "lqr" and "pid" run at the same time on two fakes, then the PX4 (thrust) flights after
-a short identification of the PX4 airframe. About 110 s in all.
+a short identification of the PX4 airframe. About 120 s in all.
 """
 
 from __future__ import annotations
@@ -25,17 +25,20 @@ import socket
 import subprocess
 import sys
 from collections import deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import pytest
 
 from drivers.vehicle import Vehicle
-from groundstation.flight import ControlLoop, Tick, VehiclePoses, hold, take_off
+from groundstation.clock import Clock
+from groundstation.config import load_config
+from groundstation.control import make_controller
 from groundstation.control.identify import decide, fit_all, log_responses
-from groundstation.identify_flight import StepTest, fly_step_tests
 from groundstation.control.models import ControlConfig, load_control_config
 from groundstation.flightlog import read_log
 from groundstation.frames import wrap_pi
+from groundstation.identify_flight import StepTest, fly_step_tests
+from groundstation.runtime import DroneConfig, Runtime, StationConfig
 from groundstation.types import NavSetpoint, Pose
 
 CONTROLLERS = ("lqr", "pid")
@@ -116,21 +119,33 @@ class Loss:
 # --- scoring ------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class Tick:
+    """One tick as the station logged it: time (s), the drone's pose as it came (position
+    m, heading rad), the setpoint's position, and whether the estimator got a pose."""
+
+    t: float
+    position: tuple
+    heading: float
+    setpoint: tuple
+    seen: bool
+
+
 def rms(values) -> float:
     values = list(values)
     return math.sqrt(sum(v * v for v in values) / len(values))
 
 
 def track_error(tk: Tick) -> float:
-    return math.dist(tk.truth.position[:2], tk.setpoint.position[:2])
+    return math.dist(tk.position[:2], tk.setpoint[:2])
 
 
 def step_score(ticks: list[Tick], target: float, axis: int = 0):
     """(overshoot fraction of the 2 m, last time outside +-5 %) of a position step."""
     t0 = ticks[0].t
-    x0 = ticks[0].truth.position[axis]
+    x0 = ticks[0].position[axis]
     size = target - x0
-    along = [(tk.t - t0, (tk.truth.position[axis] - x0) / size) for tk in ticks]
+    along = [(tk.t - t0, (tk.position[axis] - x0) / size) for tk in ticks]
     overshoot = max(a for _, a in along) - 1.0
     settle = max([t for t, a in along if abs(a - 1.0) > 0.05] + [0.0])
     return overshoot, settle
@@ -143,7 +158,7 @@ def course_score(ticks: list[Tick], start: float, target: float):
     rel, last = [], 0.0
     prev = 0.0
     for tk in ticks:  # unwrapped heading relative to the start
-        d = wrap_pi(tk.truth.heading - start)
+        d = wrap_pi(tk.heading - start)
         d = prev + wrap_pi(d - prev)
         prev = d
         rel.append(d)
@@ -152,67 +167,124 @@ def course_score(ticks: list[Tick], start: float, target: float):
     return last, min(rel), max(rel)
 
 
-# --- one flight with every manoeuvre ----------------------------------------------------
+def hold(position, course: float):
+    sp = NavSetpoint(0.0, tuple(position), (0.0, 0.0, 0.0), course)
+    return lambda t: (sp, (0.0, 0.0, 0.0), 0.0)
+
+
+# --- one flight with every manoeuvre, through the station's own loop ------------------
+
+
+class Bench:
+    """One drone of a :class:`Runtime` on ``url``, flying bench references."""
+
+    def __init__(self, rt: Runtime, drone) -> None:
+        self.rt, self.d = rt, drone
+        self.ticks: list[Tick] = []
+        self._seen = True
+        rt.listeners.append(self._on_tick)
+
+    def _on_tick(self, tel) -> None:
+        if tel.drone == self.d.name and tel.position is not None and tel.setpoint is not None \
+                and self.d.phase == "flying" and self.d.reference is not None:
+            self.ticks.append(Tick(tel.t, tuple(tel.position), tel.yaw if tel.yaw is not None else math.nan,
+                                   tuple(tel.setpoint), self._seen))
+
+    async def follow(self, reference, seconds: float, pose_filter=None) -> list[Tick]:
+        """Fly ``reference`` (its time from now) for ``seconds`` s; the ticks of that phase."""
+        clock = self.rt.clock
+        t0 = clock.now()
+        n0 = len(self.ticks)
+
+        def seen(t, pose):
+            out = pose_filter(t, pose) if pose_filter is not None else pose
+            self._seen = out is not None
+            return out
+        self.d.pose_filter = seen
+        self.d.reference = lambda t: reference(t - t0)[:2]
+        await clock.sleep(seconds)
+        return self.ticks[n0:]
+
+    def here(self):
+        p = self.d.drone_pose(self.rt.world(self.rt.clock.now()))
+        return p.position, p.heading
+
+
+async def station_on(url: str, cfg: ControlConfig, drone: str = "D1") -> Bench:
+    """A runtime with one drone on ``url`` flown with ``cfg``, its pose from the vehicle."""
+    clock = Clock(1.0)
+    vehicle = await Vehicle.connect(url, timeout=10.0)
+    dc = DroneConfig(drone, drone, "", url)
+    rt = Runtime(StationConfig(drones=(dc,), actors=()), load_config(), clock, stream_slack=SLACK)
+    d = rt.add_drone(dc, vehicle)
+    thrust = d.control_config.thrust_mode
+    d.control_config = replace(cfg, dt=d.control_config.dt, thrust_mode=thrust or cfg.thrust_mode)
+    d.controller = make_controller(d.control_config)
+    rt.vehicle_pose = {drone}
+    await rt.start()
+    for _ in range(100):
+        if drone in rt.world(clock.now()).bodies:
+            break
+        await clock.sleep(0.05)
+    return Bench(rt, d)
 
 
 async def fly_everything(url: str, cfg: ControlConfig, short: bool = False) -> dict:
-    """Take off, engage, then: 2 m step, circle, circle with latency + noise, circle with
-    0.5 s of mocap loss, 90 deg course step, a step across +-180 deg. ``short``: the step
-    and the circle only. Returns the scores."""
+    """Take off, then: 2 m step, circle, circle with latency + noise, circle with 0.5 s of
+    mocap loss, 90 deg course step, a step across +-180 deg. ``short``: the step and the
+    circle only. Returns the scores."""
     out: dict = {}
-    vehicle = await Vehicle.connect(url, timeout=10.0)
-    poses = VehiclePoses(vehicle)
+    bench = await station_on(url, cfg)
+    rt, d = bench.rt, bench.d
     try:
-        await take_off(vehicle, poses, 2.0)
-        loop = ControlLoop(cfg, poses, vehicle.transport.clock)
-        async with vehicle.attitude_stream(slack=SLACK) as stream:
-            runner = asyncio.ensure_future(loop.run(stream))
-            try:
-                await asyncio.sleep(0.2)
-                await vehicle.set_mode(vehicle.dialect.attitude_mode)
-                (x0, y0, z0), c0 = loop.here()
-                z = z0
-                await loop.follow(hold((x0, y0, z), c0), 1.5)
-                ticks = await loop.follow(hold((x0 + 2.0, y0, z), c0), 4.0)
-                out["step"] = step_score(ticks, x0 + 2.0)
-                out["step_cross_axis"] = max(abs(tk.truth.position[1] - y0) for tk in ticks)
-                center = (x0, y0)
-                ticks = await loop.follow(circle(center, z, c0), 3.0 + LAP)
-                out["circle"] = rms(track_error(tk) for tk in ticks if tk.t - ticks[0].t > 3.0)
-                if not short:
-                    phase = W * (3.0 + LAP)
-                    ticks = await loop.follow(circle(center, z, c0, phase), LAP, pose_filter=Latency(0.020, 0.01))
-                    out["latency"] = rms(track_error(tk) for tk in ticks if tk.t - ticks[0].t > 1.0)
-                    out["latency_max"] = max(track_error(tk) for tk in ticks)
-                    phase += W * LAP
-                    start = loop.clock() + 3.0
-                    ticks = await loop.follow(circle(center, z, c0, phase), 8.0, pose_filter=Loss(start, 0.5))
-                    lost = [tk for tk in ticks if start <= tk.t < start + 0.5]
-                    out["loss_frames_used"] = sum(tk.pose is not None for tk in lost)
-                    out["loss_max"] = max(track_error(tk) for tk in ticks if tk.t >= start)
-                    out["loss_after"] = rms(track_error(tk) for tk in ticks if tk.t >= start + 3.5)
-                    out["loss_before"] = rms(track_error(tk) for tk in ticks if tk.t < start)
-                    here = ticks[-1].setpoint.position
-                    await loop.follow(hold(here, c0), 1.5)
-                    ticks = await loop.follow(hold(here, wrap_pi(c0 + math.pi / 2)), 3.0)
-                    out["course"] = course_score(ticks, c0, c0 + math.pi / 2)
-                    out["course_drift"] = max(math.dist(tk.truth.position, here) for tk in ticks)
-                    before = wrap_pi(c0 + math.radians(150))
-                    await loop.follow(hold(here, before), 2.5)
-                    after = wrap_pi(before + math.radians(60))  # across +-180 when c0 ~ 0
-                    ticks = await loop.follow(hold(here, after), 3.0)
-                    out["across"] = course_score(ticks, before, after)
-                    out["across_crosses"] = (abs(before) > math.pi / 2 and abs(after) > math.pi / 2
-                                             and before * after < 0)
-            finally:
-                loop.stop()
-                await runner
-        out["fault"] = loop.fault
-        out["dropped"], out["late"], out["ticks"] = loop.dropped, loop.late_ticks, len(loop.ticks)
-        await vehicle.land()
+        reply = await rt.execute("takeoff 2.0", d.name)
+        assert reply.ok, reply.message
+        n_events = len(rt.events)  # what comes after take-off counts
+        for _ in range(200):
+            if bench.here()[0][2] > 1.85:
+                break
+            await rt.clock.sleep(0.05)
+        # to where the manoeuvres fit inside the geofence (the supervisor watches them too)
+        (x0, y0, z), c0 = (-1.0, 0.0, 2.0), bench.here()[1]
+        await bench.follow(hold((x0, y0, z), c0), 5.0)
+        ticks = await bench.follow(hold((x0 + 2.0, y0, z), c0), 4.0)
+        out["step"] = step_score(ticks, x0 + 2.0)
+        out["step_cross_axis"] = max(abs(tk.position[1] - y0) for tk in ticks)
+        center = (x0, y0)
+        ticks = await bench.follow(circle(center, z, c0), 3.0 + LAP)
+        out["circle"] = rms(track_error(tk) for tk in ticks if tk.t - ticks[0].t > 3.0)
+        if not short:
+            phase = W * (3.0 + LAP)
+            ticks = await bench.follow(circle(center, z, c0, phase), LAP, pose_filter=Latency(0.020, 0.01))
+            out["latency"] = rms(track_error(tk) for tk in ticks if tk.t - ticks[0].t > 1.0)
+            out["latency_max"] = max(track_error(tk) for tk in ticks)
+            phase += W * LAP
+            start = rt.clock.now() + 3.0
+            ticks = await bench.follow(circle(center, z, c0, phase), 8.0, pose_filter=Loss(start, 0.5))
+            lost = [tk for tk in ticks if start + 0.03 <= tk.t < start + 0.5]
+            out["loss_frames_used"] = sum(tk.seen for tk in lost)
+            out["loss_max"] = max(track_error(tk) for tk in ticks if tk.t >= start)
+            out["loss_after"] = rms(track_error(tk) for tk in ticks if tk.t >= start + 3.5)
+            out["loss_before"] = rms(track_error(tk) for tk in ticks if tk.t < start)
+            here = ticks[-1].setpoint
+            await bench.follow(hold(here, c0), 1.5)
+            ticks = await bench.follow(hold(here, wrap_pi(c0 + math.pi / 2)), 3.0)
+            out["course"] = course_score(ticks, c0, c0 + math.pi / 2)
+            out["course_drift"] = max(math.dist(tk.position, here) for tk in ticks)
+            before = wrap_pi(c0 + math.radians(150))
+            await bench.follow(hold(here, before), 2.5)
+            after = wrap_pi(before + math.radians(60))  # across +-180 when c0 ~ 0
+            ticks = await bench.follow(hold(here, after), 3.0)
+            out["across"] = course_score(ticks, before, after)
+            out["across_crosses"] = (abs(before) > math.pi / 2 and abs(after) > math.pi / 2
+                                     and before * after < 0)
+        out["fault"] = d.stream_fault
+        out["events"] = [e[3] for e in rt.events[n_events:] if e[2] in ("warning", "error")]
+        out["late"], out["ticks"] = d.stats.deadline_misses, d.stats.ticks
+        d.reference = None
+        await rt.execute("land", d.name)
     finally:
-        poses.close()
-        await vehicle.close()
+        await rt.stop()
     return out
 
 
@@ -243,7 +315,8 @@ def ardupilot_flights(sitl_config):
 
 def check_flight(r: dict) -> None:
     assert r["fault"] is None, r["fault"]
-    assert r["dropped"] + r["late"] < 0.10 * r["ticks"], r  # the loop really ran at 50 Hz
+    assert not r["events"], r["events"]  # no hold, brake or divergence on the way
+    assert r["late"] < 0.10 * r["ticks"], r  # the loop really ran at 50 Hz
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)

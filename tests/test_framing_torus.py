@@ -148,3 +148,20 @@ def test_next_tick_from_a_hint_is_the_same_placement(camera, pair, screens, step
     assert warm.residual <= cold.residual * (1 + 1e-6) + 1e-9  # the fit stops at 1e-10 rad steps
     if abs(warm.residual - cold.residual) <= 1e-6 * cold.residual + 1e-9 and warm.residual > 1e-6:
         assert warm.position == pytest.approx(cold.position, abs=1e-5)
+
+
+def test_a_hint_that_leads_to_another_root_falls_back_to_the_cold_solve():
+    """The example hypothesis found in CI: the hinted solve settled 0.8 screen units off
+    while the cold one is exact."""
+    from groundstation.framing.camera import Camera, Mount
+    from groundstation.types import Pose
+    camera = Camera(hfov=2.076941809873252, aspect=1.625,
+                    mount=Mount("gimbal", 0.0, -1.5533430342749532, 1.5533430342749532))
+    a = Pose(0.0, (0.0, 0.0, 1.25), (1.0, 0.0, 0.0, 0.0))
+    b = Pose(0.0, (0.5, 0.0, 1.09375), (1.0, 0.0, 0.0, 0.0))
+    spec = two_shot("A", "B", (0.375, 0.5), (0.5, 0.125))
+    before = place(spec, {"A": a, "B": b}, camera)
+    later = {"A": a, "B": Pose(0.0, (0.5078125, 0.0, 1.09375), (1.0, 0.0, 0.0, 0.0))}
+    cold = place(spec, later, camera)
+    warm = place(spec, later, camera, hint=before)
+    assert warm.residual <= cold.residual * (1 + 1e-6) + 1e-9

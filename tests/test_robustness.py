@@ -24,7 +24,7 @@ import math
 
 import pytest
 
-from inprocess import InProcessFlight, control_config, hover, orbit, position_error, ramp_lag, yaw_error
+from inprocess import InProcessFlight, hover, orbit, position_error, ramp_lag, yaw_error
 
 YAW_LAGS = (0.02, None, 1.0)  # s, the plant's lag behind a yaw ramp; None = the fake as fitted
 TILT_SCALES = (0.5, 1.0, 3.0)

@@ -535,6 +535,21 @@ def _choose_beta(spec: ShotSpec, pair: _Pair, camera: Camera, phi: float,
 
 def place_torus(spec: ShotSpec, subjects: Mapping[str, Pose], camera: Camera,
                 hint: Placement | None = None) -> Placement:
+    """The two-subject placement on the toric manifold; ``hint`` (last tick's) starts the
+    solve where it was. A warm start can settle on another root than the cold solve
+    (hypothesis found a gimbal case whose hinted phi led to a roll-free root with the
+    subjects 0.8 screen units off): a hinted fit that is not exact is checked against
+    the cold one, and the better is kept."""
+    warm = _place_torus(spec, subjects, camera, hint)
+    if hint is not None and warm.residual > RESIDUAL_WARNING:
+        cold = _place_torus(spec, subjects, camera, None)
+        if cold.residual < warm.residual:
+            return cold
+    return warm
+
+
+def _place_torus(spec: ShotSpec, subjects: Mapping[str, Pose], camera: Camera,
+                 hint: Placement | None = None) -> Placement:
     pair = _make_pair(spec, subjects, camera)
     if hint is not None and (hint.toric is None or hint.toric_pair != pair.names):
         hint = None
