@@ -120,7 +120,7 @@ async def attitude_sequence(vehicle: Vehicle, out: IO[str]) -> int:
     if is_ap:
         await vehicle.set_mode(vehicle.dialect.attitude_mode)
         await vehicle.arm()
-    async with vehicle.attitude_stream(rate_hz=rate, slack=3.0) as stream:
+    async with vehicle.attitude_stream(rate_hz=rate, slack=5.0) as stream:  # props off: 300 ms of tolerance
         async def run_for(seconds: float, roll: float, pitch: float) -> None:
             end = clock() + seconds
             while clock() < end:

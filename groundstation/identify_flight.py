@@ -197,6 +197,9 @@ async def fly_step_tests(url: str, log_path: str | Path, *, config_dir: str | Pa
         await vehicle.close()
         raise
     d = rt.add_drone(dc, vehicle)
+    # the station's own events (pre-arm waits, safety) on the operator's screen
+    rt.event_listeners.append(lambda t, who, level, message: print(f"{level}: {message}", file=out, flush=True)
+                              if level != "info" or "waiting" in message else None)
     thrust = d.control_config.thrust_mode
     program = StepProgram(plan if plan is not None else default_plan(thrust),
                           hold or Hold(hover=d.control_config.hover_thrust), thrust, altitude, d.control_config.g,

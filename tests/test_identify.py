@@ -327,7 +327,7 @@ def test_step_tests_fly_on_the_conservative_hold_and_fit(tmp_path):
     drag it is given) without any model of it in the hold."""
     import socket
 
-    (tmp_path / "sitl.toml").write_text("[ardupilot]\nready_delay_s = 0.2\n")
+    (tmp_path / "sitl.toml").write_text("[ardupilot]\nready_delay_s = 3.0\n")  # still booting when it connects
     (tmp_path / "control.toml").write_text("# mine\n[lqr]\nlqr_r = 0.5   # kept\n")
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -344,6 +344,7 @@ def test_step_tests_fly_on_the_conservative_hold_and_fit(tmp_path):
     print(r.stdout)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "on the conservative hold" in r.stdout and "wrote [model]" in r.stdout
+    assert r.stdout.count("waiting for the autopilot's pre-arm checks") == 1, r.stdout  # said once, then waited
     text = (tmp_path / "control.toml").read_text()
     assert text.startswith("# mine\n[lqr]\nlqr_r = 0.5   # kept\n")
     got = load_control_config(tmp_path)

@@ -76,3 +76,12 @@ def test_one_way_flight_is_enough_to_see_a_reversed_axis():
     assert r.trusted() is None
     assert "180 deg" in r.fault() or "-180 deg" in r.fault()
     assert r.inverse((-1.0, 0.0))[0] > 0.5
+
+
+def test_a_near_singular_map_is_no_fault():
+    """Tilt steps one axis at a time through a lagging plant (the identification's open-loop
+    steps on PX4 gave det -0.00): no evidence of a mirror, no fault."""
+    r = fly((0.9, 0.0, 0.0, 0.02))
+    fit = r.trusted()
+    assert fit is not None and abs(fit.det) < 0.1
+    assert r.fault() is None

@@ -35,10 +35,27 @@ def fly(personality: str, yaw_lag: float | None, tilt_scale: float) -> dict:
     key = (personality, yaw_lag, tilt_scale)
     if key in RESULTS:
         return RESULTS[key]
-    nominal = ramp_lag(personality)
-    scale = 1.0 if yaw_lag is None else yaw_lag / nominal
-    over = {"yaw_lag_scale": scale, "tilt_tau_scale": tilt_scale}
+    over = {"yaw_lag_scale": 1.0, "tilt_tau_scale": tilt_scale}
     plant_lag = ramp_lag(personality, over)
+    if yaw_lag is not None:  # the knob is not linear in the lag: from the linear guess, bisect onto it
+        guess = yaw_lag / plant_lag
+        over = {"yaw_lag_scale": guess, "tilt_tau_scale": tilt_scale}
+        plant_lag = ramp_lag(personality, over)
+        lo, hi = (guess, 3.0 * guess) if plant_lag < yaw_lag else (guess / 3.0, guess)
+        best = (abs(plant_lag - yaw_lag), over, plant_lag)
+        for _ in range(10):
+            if abs(plant_lag - yaw_lag) <= max(0.06 * yaw_lag, 0.008):
+                break
+            mid = math.sqrt(lo * hi)
+            trial = {"yaw_lag_scale": mid, "tilt_tau_scale": tilt_scale}
+            lag = ramp_lag(personality, trial)
+            if not math.isfinite(lag) or lag <= 0.0:  # too fast for the fake's 250 Hz physics
+                lo = mid
+                continue
+            plant_lag, over = lag, trial
+            best = min(best, (abs(lag - yaw_lag), trial, lag), key=lambda b: b[0])
+            lo, hi = (mid, hi) if lag < yaw_lag else (lo, mid)
+        _, over, plant_lag = best
     f = InProcessFlight(personality, overrides=over)
     f.arm()
     here = (0.0, 0.0, 1.5)
@@ -68,6 +85,8 @@ def fly(personality: str, yaw_lag: float | None, tilt_scale: float) -> dict:
 @pytest.mark.parametrize("tilt_scale", TILT_SCALES)
 def test_stable_over_the_plant_range(personality, yaw_lag, tilt_scale):
     r = fly(personality, yaw_lag, tilt_scale)
+    if yaw_lag is not None:  # the sweep really covers the asked lag
+        assert r["plant_ramp_lag_s"] == pytest.approx(yaw_lag, rel=0.1, abs=0.01), r
     print(f"{personality} yaw lag {yaw_lag or 'recorded'} tilt x{tilt_scale}: "
           + ", ".join(f"{k} {v:.3f}" for k, v in r.items()))
     assert r["step_yaw_err_deg"] < 3.0, r

@@ -49,10 +49,14 @@ class ResponseMap:
 
     ``delay`` (s) the lag to pair a command with its effect; ``window`` (s) the forgetting
     time constant; ``dt`` (s) the sample period; ``min_excitation`` ((m/s^2)^2) the smaller
-    eigenvalue of the mean u u' below which M is not trusted."""
+    eigenvalue of the mean u u' below which M is not trusted; ``min_det`` the |det M| below
+    which the full map says nothing of the plant's sense (a healthy one has det ~ k^2 ~ 1,
+    a mirrored one ~ -1; near zero is a lag or one weak axis)."""
 
-    def __init__(self, dt: float, delay: float, window: float = 1.0, min_excitation: float = 0.25) -> None:
+    def __init__(self, dt: float, delay: float, window: float = 1.0, min_excitation: float = 0.25,
+                 min_det: float = 0.25) -> None:
         self.dt = dt
+        self.min_det = min_det  # |det M| below this is no evidence of a mirror or a turn
         self.lag = max(0, int(round(delay / dt)))
         self.forget = math.exp(-dt / window)
         self.min_excitation = min_excitation
@@ -167,6 +171,8 @@ class ResponseMap:
                 return (f"the drone accelerates {math.degrees(turned):.0f} deg from where it is asked "
                         f"(gain {math.hypot(*r):.2f} along the commanded direction)")
             return None
+        if abs(fit.det) < self.min_det:
+            return None  # near singular: a lag or a weak axis, not a turned or mirrored plant
         if fit.det < 0.0:
             return (f"the drone answers tilt commands mirrored (response map det {fit.det:.2f}: "
                     f"its heading sense is flipped)")
