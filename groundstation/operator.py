@@ -132,7 +132,7 @@ def parse_line(line: str, drones: Sequence[str], default_drone: str) -> Operator
         drone = _known_drone(m.group(1), drones, "")
         text = m.group(2).strip()
         if not text:
-            raise OperatorError(f"{drone}: nothing after the drone's name")
+            raise OperatorError(f"nothing after '{drone}:'")  # the reply's display names the drone
     elif drone not in drones:
         raise OperatorError(f"no drone selected (known: {', '.join(drones) or 'none'})")
     word, _, rest = text.partition(" ")

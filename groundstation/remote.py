@@ -201,7 +201,7 @@ class RemoteStation:
             if name not in self._tel:
                 return Reply(False, f"unknown drone {name!r} (known: {', '.join(self.drones) or 'none yet'})", target, line)
             self._selected = name
-            return Reply(True, f"selected {name}", name, line)
+            return Reply(True, "selected", name, line)  # shown as "D2: selected"
         if not target:
             return Reply(False, "no drone heard yet (is the station publishing telemetry?)", "", line)
         ident = str(next(self._ids))
@@ -212,7 +212,7 @@ class RemoteStation:
             return await asyncio.wait_for(fut, self.timeout)
         except asyncio.TimeoutError:
             self._waiting.pop(ident, None)
-            return Reply(False, f"no reply from {target} within {self.timeout:g} s", target, line)
+            return Reply(False, f"no reply within {self.timeout:g} s", target, line)
 
 
 # --------------------------------------------------------------------------- CLI

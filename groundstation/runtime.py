@@ -247,11 +247,11 @@ class DroneLoop:
         world = st.world(t)
         pose = self.drone_pose(world)
         if pose is None:
-            raise RuntimeError(f"{self.name}: no fresh mocap of body {self.cfg.body!r}: refusing to take off")
+            raise RuntimeError(f"no fresh mocap of body {self.cfg.body!r}: refusing to take off")
         if self.phase == "flying":
             target = (pose.position[0], pose.position[1], height)
             self.hold_at = hover_setpoint(t, target, pose.heading)
-            return f"{self.name}: climbing to {height:.2f} m"
+            return f"climbing to {height:.2f} m"
         v = self.vehicle
         self.estimator = StateEstimator(self.control_config, pose)
         self.yaw_target = pose.heading
@@ -280,7 +280,7 @@ class DroneLoop:
         self.estimator = StateEstimator(self.control_config, self.drone_pose(st.world(st.clock.now())) or pose)
         self.last_command = self.last_setpoint = None
         self.phase = "flying"
-        return f"{self.name}: taking off to {height:.2f} m"
+        return f"taking off to {height:.2f} m"
 
     async def _arm(self) -> None:
         """Arm; while the autopilot's pre-arm checks still fail (it is booting: GPS lock,
@@ -316,7 +316,7 @@ class DroneLoop:
                     await self.vehicle.disarm()
                 except Exception:  # noqa: BLE001 - the refusal below says what matters
                     pass
-                raise RuntimeError(f"{self.name}: arming acknowledged but the vehicle's heartbeat did not say "
+                raise RuntimeError("arming acknowledged but the vehicle's heartbeat did not say "
                                    f"armed within {ARM_CONFIRM_S:g} s: not taking off")
             await st.clock.sleep(1.0 / st.cfg.rate_hz)
 
@@ -338,18 +338,18 @@ class DroneLoop:
         await self.close_stream()
         await self.vehicle.land()
         self.spec, self.transition = None, None
-        return f"{self.name}: landing"
+        return "landing"
 
     def hold(self, t: float, world: WorldState) -> str:
         est = self.estimator.state() if self.estimator is not None else None
         pose = self.drone_pose(world)
         where = est.position if est is not None else (pose.position if pose else None)
         if where is None:
-            raise RuntimeError(f"{self.name}: position unknown")
+            raise RuntimeError("position unknown")
         course = est.course if est is not None else pose.heading  # type: ignore[union-attr]
         self.hold_at = hover_setpoint(t, where, course)
         self.spec, self.transition, self.sentence = None, None, ""
-        return f"{self.name}: holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
+        return f"holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
 
     def direct(self, sentence: str, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
         """Parse and direct ``sentence``; start its transition. Raises on a bad sentence
@@ -359,10 +359,10 @@ class DroneLoop:
         spec = direct(shot, st.config.framing, list(st.actor_names(world)))
         pose = self.drone_pose(world)
         if pose is None:
-            raise RuntimeError(f"{self.name}: no fresh mocap of the drone")
+            raise RuntimeError("no fresh mocap of the drone")
         missing = [s.name for s in spec.subjects if s.name not in world.bodies or s.name in world.stale]
         if missing:
-            raise RuntimeError(f"{self.name}: no fresh mocap of {', '.join(missing)}")
+            raise RuntimeError(f"no fresh mocap of {', '.join(missing)}")
         from groundstation.planner import plan_transition
         tr = plan_transition(spec, world, pose, self.camera, t, st.planner_config, st.config.arena,
                              mode=st.interpolation, actors=st.actor_names(world),
@@ -370,7 +370,7 @@ class DroneLoop:
         self.spec, self.transition, self.sentence = spec, tr, sentence
         self.hold_at = None
         self.warnings = tuple(spec.warnings)
-        return f"{self.name}: {sentence}", tuple(spec.warnings)
+        return sentence, tuple(spec.warnings)
 
     # -- the tick -----------------------------------------------------------------
 
@@ -692,8 +692,12 @@ class Runtime:
                      actors, heads, self.actor_radius, tuple(cams), paths)
 
     async def execute(self, line: str, drone: str | None = None) -> Reply:
-        """One operator line: a control word or a PSL sentence (see groundstation/operator.py)."""
-        from groundstation.operator import OperatorError, parse_line
+        """One operator line: a control word or a PSL sentence (see groundstation/operator.py).
+
+        The reply's message never names its drone: ``Reply.drone`` carries it, and every
+        display (the prompt, the remote prompt, the web page) puts it in front once, so a
+        message that embedded it read ``D1: D1: landing``. ``drone D2`` replies for D2."""
+        from groundstation.operator import Control, OperatorError, parse_line
         text = line.strip()
         target = drone or self._selected
         try:
@@ -707,7 +711,8 @@ class Runtime:
         except Exception as exc:  # noqa: BLE001 - a refused command is a reply, never a crash
             return self._reply(False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, RuntimeError)
                                else str(exc), getattr(cmd, "drone", target), text)
-        return self._reply(True, message, getattr(cmd, "drone", target), text, warnings)
+        who = cmd.args[0] if isinstance(cmd, Control) and cmd.name == "drone" else getattr(cmd, "drone", target)
+        return self._reply(True, message, who, text, warnings)
 
     def _reply(self, ok: bool, message: str, drone: str, line: str, warnings: Sequence[str] = ()) -> Reply:
         r = Reply(ok, message, drone, line, tuple(warnings))
@@ -726,25 +731,25 @@ class Runtime:
         if isinstance(cmd, Psl):
             d = self.drone_loops[cmd.drone]
             if d.phase != "flying":
-                raise RuntimeError(f"{d.name}: not flying: take off first")
+                raise RuntimeError("not flying: take off first")
             return d.direct(cmd.sentence, t, world)
         assert isinstance(cmd, Control)
         name, args = cmd.name, cmd.args
         if name == "drone":
             self._selected = args[0]
-            return f"selected {args[0]}", ()
+            return "selected", ()
         if name in ("status", "help", "wait", "script"):
             return self._describe(cmd), ()
         d = self.drone_loops[cmd.drone]
         if name == "arm":
             await d.vehicle.set_mode("GUIDED_NOGPS" if d.vehicle.dialect.name == "ardupilot" else "POSCTL")
             await d.vehicle.arm()
-            return f"{d.name}: armed", ()
+            return "armed", ()
         if name == "disarm":
             if d.phase == "flying":
-                raise RuntimeError(f"{d.name}: flying: land first (or kill)")
+                raise RuntimeError("flying: land first (or kill)")
             await d.vehicle.disarm()
-            return f"{d.name}: disarmed", ()
+            return "disarmed", ()
         if name == "takeoff":
             from groundstation.safety import SupervisorState, may_take_off
             if d.phase != "flying":
@@ -760,7 +765,7 @@ class Runtime:
                     t = self.clock.now()
                     world = self.world(t)
                 if reason:
-                    raise RuntimeError(f"{d.name}: {reason}")
+                    raise RuntimeError(reason)
             height = float(args[0]) if args else self.cfg.takeoff_height
             return await d.takeoff(height), ()
         if name == "land":
@@ -770,7 +775,7 @@ class Runtime:
         if name == "camera":
             d.camera = self.config.camera(args[0])
             d.camera_name = args[0]
-            return f"{d.name}: camera {args[0]}", ()
+            return f"camera {args[0]}", ()
         if name == "record":
             if args[0] == "start":
                 await d.vehicle.start_recording()
@@ -779,15 +784,15 @@ class Runtime:
                 await d.vehicle.stop_recording()
                 d.recording = False
             self.event(d.name, "info", f"record {args[0]}")
-            return f"{d.name}: recording {'started' if d.recording else 'stopped'}", ()
+            return f"recording {'started' if d.recording else 'stopped'}", ()
         if name == "kill":
             if args != ("confirm",):
-                raise RuntimeError(f"{d.name}: kill stops the motors in the air: type 'kill confirm' to do it")
+                raise RuntimeError("kill stops the motors in the air: type 'kill confirm' to do it")
             await d.close_stream()
             await d.vehicle.disarm(force=True)
             d.phase = "ground"
             self.event(d.name, "error", "KILLED: motors stopped by the operator")
-            return f"{d.name}: motors stopped", ()
+            return "motors stopped", ()
         raise RuntimeError(f"{name}: not a runtime command")
 
     def _describe(self, cmd: Any) -> str:

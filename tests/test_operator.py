@@ -131,7 +131,7 @@ def test_parse_line(line, expected):
     ("arm now", "arm takes nothing after it"),
     ("record", "record: say 'record start' or 'record stop'"),
     ("kill now", "kill: only 'kill' (asks) or 'kill confirm'"),
-    ("D1:", "D1: nothing after the drone's name"),
+    ("D1:", "nothing after 'D1:'"),
     ("   ", "empty line"),
     ("camera", "camera: give one drone name"),
 ])

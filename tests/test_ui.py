@@ -110,39 +110,39 @@ class FakeStation:
         word, _, rest = text.partition(" ")
         if word == "arm":
             s["armed"] = True
-            return Reply(True, f"{d} armed", d, line)
+            return Reply(True, "armed", d, line)
         if word == "disarm":
             if s["p"][2] > 0.05:
-                return Reply(False, f"{d} is flying: land first", d, line)
+                return Reply(False, "flying: land first", d, line)
             s["armed"] = False
-            return Reply(True, f"{d} disarmed", d, line)
+            return Reply(True, "disarmed", d, line)
         if word == "takeoff":
             if not s["armed"]:
-                return Reply(False, f"take-off refused: {d} is not armed", d, line)
+                return Reply(False, "take-off refused: not armed", d, line)
             s.update(mode="GUIDED", goal=[s["p"][0], s["p"][1], float(rest or 1.5)], goal_yaw=s["yaw"])
-            return Reply(True, f"{d} taking off", d, line)
+            return Reply(True, "taking off", d, line)
         if word == "land":
             s.update(mode="LAND", goal=[s["p"][0], s["p"][1], 0.0], spec=None, target={}, path=())
-            return Reply(True, f"{d} landing", d, line)
+            return Reply(True, "landing", d, line)
         if word == "hold":
             s.update(mode="HOLD", goal=list(s["p"]), spec=None, path=())
-            return Reply(True, f"{d} holding", d, line)
+            return Reply(True, "holding", d, line)
         if word == "kill":
             s.update(armed=False, mode="KILLED", goal=None, spec=None)
-            return Reply(True, f"{d} motors cut", d, line)
+            return Reply(True, "motors cut", d, line)
         if word == "drone":
             if rest not in self.state:
                 return Reply(False, f"unknown drone {rest!r} (known: {', '.join(self._drones)})", line=line)
             self._selected = rest
-            return Reply(True, f"selected {rest}", rest, line)
+            return Reply(True, "selected", rest, line)
         if word == "camera":
             if rest not in self.cfg.cameras:
                 return Reply(False, f"unknown camera {rest!r}", d, line)
             s["camera"] = rest
-            return Reply(True, f"{d} camera {rest}", d, line)
+            return Reply(True, f"camera {rest}", d, line)
         if word == "record":
             s["recording"] = rest == "start"
-            return Reply(True, f"{d} recording {'started' if s['recording'] else 'stopped'}", d, line)
+            return Reply(True, f"recording {'started' if s['recording'] else 'stopped'}", d, line)
         try:
             spec = direct(parse(text), self.cfg.framing, self.actors)
             pl = place(spec, {n: self.actor_poses[n] for n in self.actors}, self.cam)
@@ -153,7 +153,7 @@ class FakeStation:
         s.update(mode="GUIDED", goal=list(pl.position), goal_yaw=pl.orientation.yaw, spec=spec,
                  target={sub.name: tuple(sub.screen) for sub in spec.subjects},
                  path=(tuple(s["p"]), tuple(pl.position)))
-        return Reply(True, f"{d}: {spec.size.value} on {', '.join(x.name for x in spec.subjects)}",
+        return Reply(True, f"{spec.size.value} on {', '.join(x.name for x in spec.subjects)}",
                      d, line, spec.warnings + pl.warnings)
 
     # the plant

@@ -196,7 +196,7 @@ def test_panels_commands_and_the_shot_on_the_fake_station(browser):
         # a bad sentence: the director's error in the interpreter, the shot keeps flying
         bad = say(page, "MS on A 34left screencentre over")
         assert not bad["ok"]
-        assert page.locator('[data-gs="last-message"]').inner_text() == bad["message"]
+        assert page.locator('[data-gs="last-message"]').inner_text() == bad["shown"] == f"{bad['drone']}: {bad['message']}"
         assert bad["message"] in page.locator(".nicegui-log").inner_text()
         time.sleep(1.0)
         s = state(page)
@@ -300,7 +300,7 @@ def test_sim_ui_end_to_end(browser):
 
         bad = say(page, "MS on Z 34left")
         assert not bad["ok"] and "Z" in bad["message"]
-        assert page.locator('[data-gs="last-message"]').inner_text() == bad["message"]
+        assert page.locator('[data-gs="last-message"]').inner_text() == bad["shown"] == f"{bad['drone']}: {bad['message']}"
         time.sleep(1.5)
         s = state(page)
         assert settled_on_target(s, tol=0.05) and s["frame"]["monitor"]["shot"] == "MS on A 34left screencenter"

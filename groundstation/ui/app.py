@@ -202,12 +202,15 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                 objs["setpoint"][d] = sc.sphere(0.06).material("#00897b", 0.8).id
 
     def log_reply(r: Reply) -> None:
-        interp_log.push(f"{'ok' if r.ok else 'error'}: {r.message}", classes="" if r.ok else "text-red-700")
+        # the drone is named here, once: the station's messages leave it to Reply.drone
+        shown = f"{r.drone}: {r.message}" if r.drone else r.message
+        interp_log.push(f"{'ok' if r.ok else 'error'}: {shown}", classes="" if r.ok else "text-red-700")
         for w in r.warnings:
             interp_log.push(f"warning: {w}", classes="text-amber-800")
-        last_message.text = r.message
+        last_message.text = shown
         last_message.classes(replace="text-green-800" if r.ok else "text-red-700")
-        payload = {"ok": r.ok, "message": r.message, "warnings": list(r.warnings), "line": r.line}
+        payload = {"ok": r.ok, "message": r.message, "drone": r.drone, "shown": shown,
+                   "warnings": list(r.warnings), "line": r.line}
         shared["last_reply"] = payload
         ui.run_javascript(f"gs.reply({json.dumps(payload)})")
 
