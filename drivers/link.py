@@ -22,7 +22,7 @@ own (our own system id echoed back); every undecodable chunk is one bad packet.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Hashable, Iterable
+from typing import Any, Callable, Hashable, Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -186,6 +186,10 @@ class LinkState:
         self.systems: dict[int, _System] = {}
         self.stats = LinkStats()
         self._parsers: dict[Source, mavlink.MAVLink] = {}
+        #: ``on_frame(t, frame)`` for every decoded frame of :meth:`receive_bytes`, its
+        #: bytes as received (whatever the system, claimed or not), before its events: a
+        #: link recorder's hook (drivers.transport.TlogRecorder). Bad data is not a frame.
+        self.on_frame: Callable[[float, bytes], None] | None = None
 
     # -- claiming ----------------------------------------------------------
 
@@ -229,6 +233,8 @@ class LinkState:
                 reason = getattr(msg, "reason", "bad data")
                 events.append(self._bad(source, t, str(reason), len(getattr(msg, "data", b""))))
             else:
+                if self.on_frame is not None:
+                    self.on_frame(t, bytes(msg.get_msgbuf()))
                 events.extend(self.receive_message(msg, source, t))
         if datagram and parser.buf_len() > 0:
             events.append(self._bad(source, t, "truncated packet", parser.buf_len()))

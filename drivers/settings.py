@@ -16,6 +16,8 @@ MOCAP_MESSAGES = ("ATT_POS_MOCAP", "VISION_POSITION_ESTIMATE")
 @dataclass(frozen=True)
 class VehicleSettings:
     link_loss_s: float = 3.0
+    #: record every MAVLink frame of the link to a .tlog beside the flight log
+    tlog: bool = True
     gcs_system_id: int = 255
     gcs_component_id: int = 190
     heartbeat_hz: float = 1.0
@@ -37,7 +39,8 @@ class VehicleSettings:
 _SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
     # table -> key -> (field, kind)
     "link": {"link_loss_s": ("link_loss_s", "pos"), "gcs_system_id": ("gcs_system_id", "id"),
-             "gcs_component_id": ("gcs_component_id", "id"), "heartbeat_hz": ("heartbeat_hz", "pos")},
+             "gcs_component_id": ("gcs_component_id", "id"), "heartbeat_hz": ("heartbeat_hz", "pos"),
+             "tlog": ("tlog", "bool")},
     "commands": {"timeout_s": ("command_timeout_s", "pos"), "retries": ("command_retries", "count"),
                  "mode_confirm_s": ("mode_confirm_s", "pos")},
     "stream": {"rate_hz": ("stream_rate_hz", "pos"), "slack": ("stream_slack", "frac"),
@@ -50,6 +53,10 @@ _SCHEMA: dict[str, dict[str, tuple[str, str]]] = {
 
 
 def _value(kind: str, value: Any, where: str) -> Any:
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: must be true or false, got {value!r}")
+        return value
     if kind in ("pos", "frac"):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ConfigError(f"{where}: must be a number, got {value!r}")

@@ -12,6 +12,12 @@ Threads: one reader thread blocks in ``select`` (0.1 s) and hands ``(bytes, sour
 t)`` to the loop with ``loop.call_soon_threadsafe``; events are dispatched on the loop.
 UDP writes are non-blocking ``sendto`` on the loop; TCP and serial writes go through a
 writer thread, so a full socket buffer never stalls the loop.
+
+The link recorder (:class:`TlogRecorder`): every frame sent and every frame decoded on the
+link, in pymavlink's ``.tlog`` format, so MAVExplorer, QGroundControl and
+``mavlogdump.py`` open what went over the link. The loop only appends to a buffer; a
+thread writes it to the file every :data:`TLOG_FLUSH_S` (inline on a lock-step loop), and
+a failing disk is reported once and ends the recording, never the flight.
 """
 
 from __future__ import annotations
@@ -22,7 +28,11 @@ import logging
 import queue
 import select
 import socket
+import struct
 import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 from pymavlink import mavutil
@@ -41,12 +51,206 @@ MAV_STATE_ACTIVE = 4
 
 Callback = Callable[[Event], None]
 
+#: the recorder hands its buffer to the file this often (s), and at close
+TLOG_FLUSH_S = 0.5
+#: ... or as soon as this much is buffered (bytes)
+TLOG_FLUSH_BYTES = 64 * 1024
+#: written-but-not-yet-on-disk bytes beyond which the disk is not keeping up: the
+#: recording stops (reported) rather than the station's memory growing without end
+TLOG_MAX_BACKLOG = 32 * 1024 * 1024
+
+
+def tlog_stamp_us(wall_s: float) -> int:
+    """A .tlog time stamp: microseconds since the Unix epoch, the low two bits cleared.
+
+    Why cleared: pymavlink's reader takes those bits as the link number (``msg._link``;
+    MAVProxy writes several links into one file) and mavutil's own writer clears them, so
+    the stamp has a 4 us resolution and every frame is on link 0."""
+    return int(round(wall_s * 1e6)) & ~3
+
+
+def tlog_record(wall_s: float, frame: bytes) -> bytes:
+    """One .tlog record: the 8-byte big-endian unsigned stamp (:func:`tlog_stamp_us`),
+    then the MAVLink frame exactly as sent or received (v1 or v2, signature included)."""
+    return struct.pack(">Q", tlog_stamp_us(wall_s)) + bytes(frame)
+
+
+@dataclass(frozen=True)
+class TlogSpec:
+    """Where and on what clock a :class:`Transport` records its link.
+
+    ``path``: the .tlog file (appended to; a .tlog is a plain sequence of records, so runs
+    written one after another still read as one log). Time: a frame sent or received at
+    loop time ``t`` (s, :func:`groundstation.clock.monotonic`) is stamped
+    ``wall0 + (t - mono0)`` s since the epoch. The runtime gives its flight log's anchor
+    (the header's ``created`` and the loop time of its ``t``), so the stamps and the
+    flight log's times map onto each other exactly; None takes the wall and loop time when
+    the recording starts. On a lock-step loop, virtual seconds count from ``wall0``.
+    ``on_error(message)``: called once, on the loop, when writing fails (default: logged).
+    """
+
+    path: Path
+    wall0: float | None = None
+    mono0: float | None = None
+    on_error: Callable[[str], None] | None = None
+
+
+class TlogRecorder:
+    """Appends each frame to a buffer on the loop; the file is written elsewhere.
+
+    ``threaded`` (every real loop): a daemon thread opens the file and writes each buffer
+    handed to it, so a slow or stuck disk never delays a tick; the loop hands it over every
+    :data:`TLOG_FLUSH_S` (:meth:`flush`) or at :data:`TLOG_FLUSH_BYTES`. Not threaded (a
+    lock-step loop, where no time passes while the loop works): written inline at the same
+    points. The first I/O error stops the recording and is reported once; frames after it
+    are dropped."""
+
+    def __init__(self, spec: TlogSpec, clock: Callable[[], float], *, threaded: bool) -> None:
+        self.spec = spec
+        self.path = Path(spec.path)
+        if spec.wall0 is None or spec.mono0 is None:
+            self.wall0, self.mono0 = time.time(), clock()
+        else:
+            self.wall0, self.mono0 = float(spec.wall0), float(spec.mono0)
+        self.threaded = threaded
+        self.records = 0  # frames recorded (buffered or written)
+        self.written = 0  # bytes on their way to (threaded) or in the file
+        self.error: str | None = None
+        self.stopped = False
+        self._buf = bytearray()
+        self._f: Any = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._backlog = 0
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+
+    def wall(self, t: float) -> float:
+        """The stamp (s since the epoch) of loop time ``t`` (s)."""
+        return self.wall0 + (t - self.mono0)
+
+    def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        if self.threaded:
+            self._thread = threading.Thread(target=self._write_loop, name=f"tlog {self.path.name}", daemon=True)
+            self._thread.start()
+        else:
+            try:
+                self._f = open(self.path, "ab")
+            except OSError as exc:
+                self._fail(exc)
+
+    def record(self, t: float, frame: bytes) -> None:
+        """One frame sent or received at loop time ``t`` (s); called on the loop."""
+        if self.stopped:
+            return
+        self._buf += tlog_record(self.wall(t), frame)
+        self.records += 1
+        if len(self._buf) >= TLOG_FLUSH_BYTES:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand the buffer to the file (threaded: to the writer thread; never waits)."""
+        if self.stopped or not self._buf:
+            return
+        chunk, self._buf = bytes(self._buf), bytearray()
+        self.written += len(chunk)
+        if not self.threaded:
+            self._write(chunk)
+            return
+        with self._lock:
+            self._backlog += len(chunk)
+            backlog = self._backlog
+        if backlog > TLOG_MAX_BACKLOG:
+            self._fail(OSError(errno.ENOSPC, f"the disk does not keep up ({backlog // 2**20} MiB waiting)"))
+            return
+        self._q.put(chunk)
+
+    async def close(self) -> None:
+        """Write what is buffered and close the file (waits for the writer thread, off the loop)."""
+        self.flush()
+        if self._thread is not None:
+            self._q.put(None)
+            await asyncio.get_running_loop().run_in_executor(None, self._thread.join, 5.0)
+            self._thread = None
+        elif self._f is not None:
+            self._close_file()
+        self.stopped = True
+
+    # -- the file side (writer thread, or inline) -------------------------------
+
+    def _write_loop(self) -> None:
+        try:
+            self._f = open(self.path, "ab")
+        except OSError as exc:
+            self._fail(exc)
+        while True:
+            chunk = self._q.get()
+            if chunk is None:
+                break
+            with self._lock:
+                self._backlog -= len(chunk)
+            if self._f is not None:
+                self._write(chunk)
+        self._close_file()
+
+    def _write(self, chunk: bytes) -> None:
+        try:
+            self._f.write(chunk)
+            self._f.flush()
+        except (OSError, ValueError) as exc:
+            self._fail(exc)
+
+    def _close_file(self) -> None:
+        f, self._f = self._f, None
+        if f is not None:
+            try:
+                f.close()
+            except OSError as exc:  # the last buffered bytes could not be written
+                self._fail(exc)
+
+    def _fail(self, exc: BaseException) -> None:
+        """Stop recording (any thread) and report once, on the loop."""
+        if self.stopped:
+            return
+        self.stopped = True
+        self._buf = bytearray()
+        if not self.threaded or threading.current_thread() is self._thread:  # the file's owner
+            f, self._f = self._f, None
+            if f is not None:
+                try:
+                    f.close()
+                except OSError:
+                    pass
+        reason = getattr(exc, "strerror", None) or str(exc)
+        message = f"tlog {self.path}: {reason}: recording of the MAVLink link stopped (the flight goes on)"
+        if self._loop is None or threading.current_thread() is not self._thread:
+            self._report(message)  # on the loop already
+            return
+        try:
+            self._loop.call_soon_threadsafe(self._report, message)
+        except RuntimeError:  # the loop is gone: still say it
+            log.error(message)
+
+    def _report(self, message: str) -> None:
+        if self.error is not None:
+            return
+        self.error = message
+        if self.spec.on_error is None:
+            log.error(message)
+            return
+        try:
+            self.spec.on_error(message)
+        except Exception:  # noqa: BLE001 - the report's own failure must not stop the link
+            log.exception("tlog error report failed")
+            log.error(message)
+
 
 class Transport:
     """One MAVLink link, shared by every :class:`~drivers.vehicle.Vehicle` on it."""
 
     def __init__(self, url: str, *, baud: int = 115200, settings: VehicleSettings | None = None,
-                 clock: Callable[[], float] = monotonic) -> None:
+                 clock: Callable[[], float] = monotonic, tlog: TlogSpec | None = None) -> None:
         self.url = url
         self.settings = settings or VehicleSettings()
         self.clock = clock
@@ -64,6 +268,9 @@ class Transport:
         self.sent = 0
         self.send_errors = 0
         self.closed = False
+        #: the link recorder: ``tlog`` given and vehicle.toml ``link.tlog`` on (else None)
+        self.tlog: TlogRecorder | None = None
+        self._tlog_spec = tlog if (tlog is not None and self.settings.tlog) else None
         try:
             self.conn = mavutil.mavlink_connection(url, baud=baud, source_system=self.settings.gcs_system_id,
                                                    source_component=self.settings.gcs_component_id,
@@ -76,9 +283,11 @@ class Transport:
         self.datagram = self.is_udp
 
     @classmethod
-    async def open(cls, url: str, *, baud: int = 115200, settings: VehicleSettings | None = None) -> "Transport":
-        """Open ``url`` and start reading, the GCS heartbeat and the link-loss clock."""
-        transport = cls(url, baud=baud, settings=settings)
+    async def open(cls, url: str, *, baud: int = 115200, settings: VehicleSettings | None = None,
+                   tlog: TlogSpec | None = None) -> "Transport":
+        """Open ``url`` and start reading, the GCS heartbeat and the link-loss clock (and
+        recording the link to ``tlog``, unless vehicle.toml says ``link.tlog = false``)."""
+        transport = cls(url, baud=baud, settings=settings, tlog=tlog)
         transport.start()
         return transport
 
@@ -86,6 +295,12 @@ class Transport:
 
     def start(self) -> None:
         self._loop = asyncio.get_running_loop()
+        if self._tlog_spec is not None:
+            self.tlog = TlogRecorder(self._tlog_spec, self.clock,
+                                     threaded=not getattr(self._loop, "virtual_time", False))
+            self.tlog.start()
+            self.link.on_frame = self.tlog.record
+            self._tasks.append(asyncio.create_task(self._tlog_loop()))
         if getattr(self._loop, "virtual_time", False) and (self.is_udp or self.is_tcp):
             # Lock-step runs (groundstation/clock.py): read and write on the loop itself, so
             # every byte is handled at a definite virtual time; no threads.
@@ -125,6 +340,9 @@ class Transport:
         for thread in (self._reader, self._writer):
             if thread is not None:
                 await loop.run_in_executor(None, thread.join, 2.0)
+        if self.tlog is not None:
+            self.link.on_frame = None
+            await self.tlog.close()
         try:
             self.conn.close()
         except Exception:  # noqa: BLE001
@@ -248,22 +466,31 @@ class Transport:
         self.send_bytes(msg.pack(self.codec), sysid)
 
     def send_bytes(self, buf: bytes, sysid: int | None = None) -> None:
+        """Send one packed frame (or several); recorded to the .tlog when it goes out (a
+        UDP server with nobody to send to yet sends, and records, nothing)."""
         if self.closed:
             return
         if self.is_udp:
-            for dest in self._udp_destinations(sysid):
+            dests = self._udp_destinations(sysid)
+            if dests and self.tlog is not None:
+                self.tlog.record(self.clock(), buf)
+            for dest in dests:
                 try:
                     self.conn.port.sendto(buf, dest)
                     self.sent += 1
                 except OSError:  # full buffer or nobody listening: counted, never blocks
                     self.send_errors += 1
         elif self._inline:
+            if self.tlog is not None:
+                self.tlog.record(self.clock(), buf)
             try:
                 self._send_all(self.conn.port, buf)
                 self.sent += 1
             except OSError:
                 self.send_errors += 1
         else:
+            if self.tlog is not None:  # stamped when queued: the writer sends within moments
+                self.tlog.record(self.clock(), buf)
             self._wq.put(buf)
 
     def _udp_destinations(self, sysid: int | None) -> list:
@@ -308,6 +535,11 @@ class Transport:
             self.send(self.heartbeat_message())
             await asyncio.sleep(period)
 
+    async def _tlog_loop(self) -> None:
+        while True:
+            await asyncio.sleep(TLOG_FLUSH_S)
+            self.tlog.flush()
+
     async def _tick_loop(self) -> None:
         step = min(0.1, self.settings.link_loss_s / 10.0)
         while True:
@@ -319,4 +551,4 @@ class Transport:
         return self.link.stats.bad
 
 
-__all__ = ["Transport", "BadPacket"]
+__all__ = ["Transport", "BadPacket", "TlogRecorder", "TlogSpec", "tlog_record", "tlog_stamp_us"]

@@ -35,7 +35,7 @@ from drivers.errors import (CommandError, CommandTimeout, ConnectError, DriverEr
 from drivers.link import (CommandAck, DuplicateSystem, Event, Heartbeat, LinkBack, LinkLost,
                           Message, AUTOPILOT_NAMES)
 from drivers.settings import VehicleSettings, load_settings
-from drivers.transport import Transport
+from drivers.transport import TlogSpec, Transport
 
 log = logging.getLogger("drivers.vehicle")
 
@@ -122,16 +122,18 @@ class Vehicle:
     @classmethod
     async def connect(cls, url: "str | Transport", *, system_id: int | None = None, dialect: str | None = None,
                       config_dir: str | Path | None = None, timeout: float = 10.0, baud: int = 115200,
-                      settings: VehicleSettings | None = None, setup: bool = True) -> "Vehicle":
+                      settings: VehicleSettings | None = None, setup: bool = True,
+                      tlog: TlogSpec | None = None) -> "Vehicle":
         """Open ``url`` (or use a shared :class:`Transport`), wait for the first autopilot
         heartbeat (of ``system_id``, or the first heard), pick the dialect (``dialect``, the
         config's ``dialect.force``, else HEARTBEAT.autopilot), ask for telemetry and read the
-        parameters the encoders need."""
+        parameters the encoders need. ``tlog``: record the link an opened ``url`` (not a
+        shared transport, which has its own) to a .tlog (vehicle.toml ``link.tlog``)."""
         settings = settings or load_settings(config_dir)
         if isinstance(url, Transport):
             transport, owns = url, False
         else:
-            transport, owns = await Transport.open(url, baud=baud, settings=settings), True
+            transport, owns = await Transport.open(url, baud=baud, settings=settings, tlog=tlog), True
         try:
             hb = await _first_heartbeat(transport, system_id, timeout)
             name = dialect or settings.dialect or AUTOPILOT_NAMES.get(hb.autopilot)

@@ -17,6 +17,18 @@ clock). The kinds in use, with the encoders of this module for their values:
 * ``step``: an identification step test: ``drone``, ``axis``, ``amplitude`` (its unit),
   ``duration`` (s); t is when it began. Axes (groundstation.control.identify): ``pitch``,
   ``roll`` (rad), ``yaw_rate`` (rad/s), ``climb_rate`` (m/s).
+* ``tlog``: ``drone``'s MAVLink link is recorded to ``path`` (pymavlink's .tlog, beside
+  this log: :func:`tlog_path`; a bare name is relative to this log's folder), with the
+  time mapping ``wall0`` (s since the Unix epoch), ``t0`` (s, station), ``speed``
+  (station seconds per loop second): a record at station time ``t`` happened at .tlog
+  time ``wall0 + (t - t0) / speed`` (:func:`tlog_time`). The runtime takes ``wall0`` and
+  ``t0`` from this run's header (``created`` and ``t``), so the mapping is exact; a
+  frame's stamp is the moment it was sent or received, so it lies after its tick's ``t``
+  by the tick's ``lateness`` and the time the tick took (well within one tick).
+  A recording that failed is an ``event`` of that drone, level "error", beginning "tlog ".
+
+Time: ``t`` is station time, 0 when the runtime's clock started; the header's
+``created`` is the wall time at its ``t`` (:attr:`FlightLog.created_wall`).
 """
 
 from __future__ import annotations
@@ -25,6 +37,8 @@ import datetime as _dt
 import json
 import math
 import os
+import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Mapping
@@ -118,8 +132,12 @@ class FlightLog:
         self._f = open(self.path, "a", encoding="utf-8")
         self._fsync = fsync
         self.records = 0
-        self.append({"kind": "header", "t": t, "version": VERSION,
-                     "created": _dt.datetime.now(_dt.timezone.utc).isoformat(), "meta": dict(meta or {})})
+        #: the header's ``created`` (s since the Unix epoch) and ``t`` (s, station): the
+        #: anchor of the wall-time mapping of this run (the .tlog stamps use it)
+        self.created_wall = time.time()
+        self.t0 = float(t)
+        created = _dt.datetime.fromtimestamp(self.created_wall, _dt.timezone.utc).isoformat()
+        self.append({"kind": "header", "t": t, "version": VERSION, "created": created, "meta": dict(meta or {})})
 
     def append(self, record: Mapping[str, Any]) -> None:
         """Write ``record`` (needs ``kind`` and ``t``) as one whole line."""
@@ -145,6 +163,20 @@ class FlightLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def tlog_path(log_path: str | os.PathLike, drone: str) -> Path:
+    """The .tlog of ``drone``'s link beside the flight log: ``flightlogs/sim-X.gslog`` ->
+    ``flightlogs/sim-X.D1.tlog`` (characters other than letters, digits, ``-`` and ``_``
+    in the drone's name become ``_``)."""
+    p = Path(log_path)
+    return p.with_name(f"{p.stem}.{re.sub(r'[^A-Za-z0-9_-]', '_', drone) or '_'}.tlog")
+
+
+def tlog_time(record: Mapping[str, Any], t: float) -> float:
+    """The .tlog time (s since the Unix epoch) of station time ``t`` (s), by a ``tlog``
+    record's mapping: ``wall0 + (t - t0) / speed``."""
+    return float(record["wall0"]) + (float(t) - float(record["t0"])) / float(record.get("speed", 1.0))
 
 
 def _default(o: object) -> object:

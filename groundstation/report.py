@@ -14,6 +14,9 @@ it, otherwise from the configuration.
 
 Extraction (:func:`log_series`) and the numbers (:func:`series_stats`) are pure; only
 :func:`draw` and :func:`run` touch matplotlib and files.
+
+It also says where the run's MAVLink recordings are (:func:`tlogs_of`): the ``tlog``
+records the runtime writes, else the ``<stem>.<drone>.tlog`` files beside the log.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from groundstation.config import ArenaConfig, ConfigError, load_config
-from groundstation.flightlog import FlightLogError, read_log
+from groundstation.flightlog import FlightLogError, read_log, tlog_path
 from groundstation.frames import heading_of_enu_q
 
 EXIT_USAGE = 2
@@ -255,6 +258,56 @@ def _save(fig, path: Path, plt) -> Path:
     return path
 
 
+@dataclass(frozen=True)
+class TlogInfo:
+    """One drone's .tlog as the log names it: ``path`` (resolved beside the log),
+    ``exists``, and the flight log's error event if the recording stopped (else None)."""
+
+    drone: str
+    path: Path
+    exists: bool
+    error: str | None = None
+
+
+def tlogs_of(records: Sequence[Mapping[str, Any]], log_path: str | Path) -> list[TlogInfo]:
+    """The .tlog files of the run(s) in ``records``: from its ``tlog`` records (a bare name
+    is beside ``log_path``), or, for a log without them, the ``<stem>.<drone>.tlog`` files
+    found beside it for each drone that ticked. Reads only the file system's ``exists``."""
+    log_path = Path(log_path)
+    found: dict[Path, TlogInfo] = {}
+    errors: dict[str, str] = {}
+    for rec in records:
+        kind = rec.get("kind")
+        if kind == "event" and rec.get("level") == "error" and str(rec.get("message", "")).startswith("tlog "):
+            errors.setdefault(str(rec.get("drone")), str(rec["message"]))
+        elif kind == "tlog" and isinstance(rec.get("path"), str) and isinstance(rec.get("drone"), str):
+            p = Path(rec["path"])
+            p = p if p.is_absolute() or p.parent != Path(".") else log_path.parent / p
+            found.setdefault(p, TlogInfo(rec["drone"], p, p.is_file()))
+    if not found:
+        drones = sorted({str(r["drone"]) for r in records if r.get("kind") == "tick" and isinstance(r.get("drone"), str)})
+        for name in drones:
+            p = tlog_path(log_path, name)
+            if p.is_file():
+                found[p] = TlogInfo(name, p, True)
+    return [TlogInfo(i.drone, i.path, i.exists, errors.get(i.drone)) for i in found.values()]
+
+
+def tlog_lines(tlogs: Sequence[TlogInfo]) -> list[str]:
+    """What ``report`` prints about the recordings (one line each, or that there is none)."""
+    if not tlogs:
+        return ["no MAVLink recording (.tlog) for this log (vehicle.toml link.tlog = false, or an older run)"]
+    lines = []
+    for i in tlogs:
+        if not i.exists:
+            lines.append(f"{i.drone}: MAVLink recording {i.path}: not written ({i.error or 'the file is missing'})")
+            continue
+        note = f"; recording stopped early: {i.error}" if i.error else ""
+        lines.append(f"{i.drone}: MAVLink recording {i.path} (opens in MAVExplorer, QGroundControl, "
+                     f"mavlogdump.py){note}")
+    return lines
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", metavar="LOG", help="a flight log (JSON lines) written by fly or sim")
     parser.add_argument("--out", metavar="DIR", help="folder for the PNG files (default: beside the log)")
@@ -272,8 +325,11 @@ def run(args: argparse.Namespace) -> int:
     except (FlightLogError, ConfigError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    tlogs = tlog_lines(tlogs_of(contents.records, path))
     if not series.drones:
         print(f"error: {path}: no tick records to draw", file=sys.stderr)
+        for line in tlogs:
+            print(line)
         return EXIT_USAGE
     if contents.truncated:
         print(f"warning: {path}: the last record was cut (a crash?); drawing up to it", file=sys.stderr)
@@ -292,4 +348,6 @@ def run(args: argparse.Namespace) -> int:
               f"{st['framing_error_rms']:.3f} max {st['framing_error_max']:.3f}, in frame "
               f"{st['in_frame_ratio']:.0%}, tracking rms {st['tracking_error_rms_m']:.3f} m "
               f"max {st['tracking_error_max_m']:.3f} m")
+    for line in tlogs:
+        print(line)
     return 0

@@ -35,7 +35,7 @@ from groundstation.control import make_controller
 from groundstation.control.estimator import StateEstimator
 from groundstation.control.models import ControlConfig, load_control_config
 from groundstation.director import DirectorError, direct
-from groundstation.flightlog import FlightLog, encode_command, encode_goal, encode_pose, encode_setpoint
+from groundstation.flightlog import FlightLog, encode_command, encode_goal, encode_pose, encode_setpoint, tlog_path
 from groundstation.framing.camera import Camera, Orientation, in_frame, project
 from groundstation.framing.placement import PlacementError, eye_point
 from groundstation.psl import PSLError, parse
@@ -1087,10 +1087,27 @@ async def connect_station(cfg: StationConfig, config: Config, clock: Clock, urls
     for d in cfg.drones:
         if d.name not in urls:
             continue
-        vehicle = await Vehicle.connect(urls[d.name], config_dir=config_dir, timeout=10.0)
+        vehicle = await Vehicle.connect(urls[d.name], config_dir=config_dir, timeout=10.0,
+                                        tlog=_tlog_spec(rt, d.name))
         rt.add_drone(d, vehicle)
         rt.event(d.name, "info", f"connected to {vehicle.dialect.name} system {vehicle.sysid} on {urls[d.name]}")
+        recorder = getattr(vehicle.transport, "tlog", None)
+        if recorder is not None and rt.flightlog is not None:  # where, and on what time (flightlog.py)
+            rt.flightlog.append({"kind": "tlog", "t": clock.now(), "drone": d.name, "path": recorder.path.name,
+                                 "wall0": rt.flightlog.created_wall, "t0": rt.flightlog.t0, "speed": clock.speed})
     return rt
+
+
+def _tlog_spec(rt: Runtime, drone: str) -> Any:
+    """``drone``'s link recorded beside the flight log (none without a log), stamped on the
+    log's own anchor (its header's ``created`` at its ``t``) so the two map exactly; a
+    failing disk is an error event of the drone, the flight goes on."""
+    from drivers.transport import TlogSpec
+    flog = rt.flightlog
+    if flog is None:
+        return None
+    return TlogSpec(tlog_path(flog.path, drone), wall0=flog.created_wall, mono0=rt.clock.to_monotonic(flog.t0),
+                    on_error=lambda message: rt.event(drone, "error", message))
 
 
 def default_log_path(cfg: StationConfig, kind: str) -> Path:
