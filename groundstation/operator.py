@@ -480,6 +480,54 @@ async def _watch_events(station: Station, write: Callable[[str], None], period: 
         await asyncio.sleep(period)
 
 
+def prompt_history(history_file: str | Path | None, say: Callable[[str], None]):
+    """The prompt's history: ``history_file`` (its folder created) when it can be written,
+    else in memory, said once through ``say``. prompt_toolkit's FileHistory raises from
+    inside the key handler when the file cannot be opened (issue 13: a missing
+    ``flightlogs/``), which printed a traceback on every line and ate the next Enter; a
+    history must never break the prompt, so a file that fails later (disk full, folder
+    removed) falls back the same way: the session's lines stay in memory."""
+    from prompt_toolkit.history import FileHistory, InMemoryHistory
+
+    if history_file is None:
+        return InMemoryHistory()
+    path = Path(history_file)
+    failed: list[str] = []
+
+    def fall_back(exc: OSError) -> None:
+        if not failed:
+            failed.append(str(exc))
+            say(f"warning: history {path}: {exc.strerror or exc}: kept in memory for this session")
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        fall_back(exc)
+        return InMemoryHistory()
+
+    class SafeFileHistory(FileHistory):
+        """FileHistory that falls back to memory (its loaded strings) on an OSError."""
+
+        def load_history_strings(self):
+            try:
+                return list(super().load_history_strings())
+            except OSError as exc:
+                fall_back(exc)
+                return []
+
+        def store_string(self, string: str) -> None:
+            if failed:
+                return
+            try:
+                super().store_string(string)
+            except OSError as exc:
+                fall_back(exc)
+
+    return SafeFileHistory(str(path))
+
+
 async def run_prompt(station: Station, *, input=None, output=None, history_file: str | Path | None = None,
                      clock: Clock | None = None, write: Callable[[str], None] | None = None,
                      refresh: float = 0.25) -> list[Reply]:
@@ -494,12 +542,11 @@ async def run_prompt(station: Station, *, input=None, output=None, history_file:
     replies, in order.
     """
     from prompt_toolkit import PromptSession
-    from prompt_toolkit.history import FileHistory, InMemoryHistory
     from prompt_toolkit.patch_stdout import patch_stdout
 
     clock = clock or LoopClock()
     out = write or (lambda text: print(text, flush=True))
-    history = FileHistory(str(history_file)) if history_file is not None else InMemoryHistory()
+    history = prompt_history(history_file, out)
     session: PromptSession = PromptSession(history=history, input=input, output=output,
                                            completer=_completer(station), complete_while_typing=False)
     replies: list[Reply] = []
@@ -622,5 +669,6 @@ def completions(station: Station, text: str) -> list[str]:
 __all__ = [
     "Clock", "Control", "CONTROLS", "LoopClock", "OperatorCommand", "OperatorError", "Psl", "ScriptError",
     "ScriptLine", "completions", "execute_command", "format_command", "format_status", "help_text",
-    "parse_line", "parse_script", "parse_seconds", "psl_words", "read_script", "run_prompt", "run_script",
+    "parse_line", "parse_script", "parse_seconds", "prompt_history", "psl_words", "read_script", "run_prompt",
+    "run_script",
 ]

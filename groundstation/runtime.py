@@ -1159,7 +1159,9 @@ def run(args: argparse.Namespace) -> int:
             if args.script:
                 text = Path(args.script).read_text(encoding="utf-8")
                 await run_script(rt, parse_script(text, args.script), clock)
-            await run_prompt(rt, history_file=str(Path(cfg.log_dir) / ".history"), clock=clock)
+            # beside the flight log (whose folder exists: the log made it), not log_dir, which
+            # need not exist when --log points elsewhere (issue 13)
+            await run_prompt(rt, history_file=log_path.parent / ".history", clock=clock)
         finally:
             for task in (mocap, ui):
                 if task is not None:

@@ -455,7 +455,7 @@ async def _interactive(args: argparse.Namespace, log_path: Path, script: str | N
         try:
             if script is not None:
                 await run_script(sim.runtime, parse_script(script, args.script), sim.clock)
-            await run_prompt(sim.runtime, clock=sim.clock)
+            await run_prompt(sim.runtime, history_file=log_path.parent / ".history", clock=sim.clock)
         finally:
             if ui is not None:
                 ui.cancel()

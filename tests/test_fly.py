@@ -9,6 +9,7 @@ import re
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from groundstation.flightlog import read_log
 
@@ -53,3 +54,97 @@ def test_fly_a_px4_sitl_with_actors_from_natnet_and_the_autopilots_own_pose(tmp_
     assert any(r["mode"] == "OFFBOARD" and r["armed"] for r in ticks)
     framed = [r["framing_error"] for r in ticks if r["framing_error"] is not None]
     assert framed and max(framed) < 0.3
+
+
+ANSI = re.compile(r"\x1b\[[0-?]*[ -/]*[@-~]|\x1b[()][0-9A-Za-z]|\x1b[=>]|\r")
+
+
+class _Terminal:
+    """A pseudo-terminal for a child: everything it writes is read (so it never blocks on a
+    full buffer) into ``text``, with the terminal's escape sequences taken out."""
+
+    def __init__(self) -> None:
+        import os
+        import threading
+        self.master, self.slave = os.openpty()
+        self.raw = bytearray()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+
+    def start(self) -> None:
+        import os
+        os.close(self.slave)
+        self._thread.start()
+
+    def _read(self) -> None:
+        import os
+        while True:
+            try:
+                data = os.read(self.master, 4096)
+            except OSError:  # EIO: the child closed its side
+                return
+            if not data:
+                return
+            self.raw += data
+
+    @property
+    def text(self) -> str:
+        return ANSI.sub("", self.raw.decode("utf-8", "replace"))
+
+    def type(self, line: str) -> None:
+        import os
+        os.write(self.master, line.encode() + b"\r")
+
+    def wait_for(self, needle: str, proc: subprocess.Popen, timeout: float = 30.0) -> None:
+        end = time.monotonic() + timeout
+        while needle not in self.text:
+            if proc.poll() is not None or time.monotonic() > end:
+                raise AssertionError(f"never saw {needle!r}; the screen: {self.text[-2000:]}")
+            time.sleep(0.05)
+
+
+def test_fly_prompt_on_a_terminal_with_the_log_elsewhere(tmp_path):
+    """Issue 13: from a folder without flightlogs/ and ``--log`` elsewhere, every line typed
+    raised FileNotFoundError from the prompt's history (a traceback, then "Press ENTER to
+    continue..." ate the next Enter, so ``quit`` did nothing). On a real pseudo-terminal the
+    prompt takes a line, a bad sentence and quit: no traceback, exit 0, the history beside
+    the log."""
+    import os
+    here, logs = tmp_path / "cwd", tmp_path / "logs"
+    here.mkdir()
+    logs.mkdir()
+    log = logs / "take.gslog"
+    sitl, url = _start(["sitl", "--autopilot", "px4", "--port", "0"], r"listening on (tcp:\S+)")
+    natnet, port = _start(["mocap", "serve", "--scenario", "paper-1", "--command-port", "0", "--data-port", "0"],
+                          r"command port (\d+)")
+    term = _Terminal()
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ, TERM="xterm", PROMPT_TOOLKIT_NO_CPR="1", PYTHONUNBUFFERED="1",
+               PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "groundstation", "fly", "--vehicle", url, "--mocap",
+                                 f"natnet://127.0.0.1:{port}", "--drone-pose", "vehicle", "--log", str(log)],
+                                cwd=here, stdin=term.slave, stdout=term.slave, stderr=term.slave, env=env,
+                                start_new_session=True)
+        term.start()
+        try:
+            term.wait_for("D1>", proc)
+            term.type("status")
+            term.type("MS on A lfet")
+            term.wait_for("error: D1:", proc)
+            term.type("quit")
+            rc = proc.wait(60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    finally:
+        for p in (sitl, natnet):
+            p.terminate()
+            p.wait(10)
+    screen = term.text
+    assert rc == 0, screen[-3000:]
+    assert "Traceback" not in screen and "Press ENTER" not in screen and "Unhandled exception" not in screen, screen
+    assert "flight log: " in screen
+    history = (logs / ".history").read_text()
+    assert "status" in history and "MS on A lfet" in history
+    assert not (here / "flightlogs").exists()

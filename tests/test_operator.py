@@ -263,6 +263,44 @@ def test_prompt_session_of_sentences_and_commands(tmp_path):
     assert "MS on A 34left screencenter" in history.read_text()
 
 
+@pytest.mark.parametrize("case", ["unwritable from the start", "fails while typing"])
+def test_a_history_that_cannot_be_written_never_breaks_the_prompt(tmp_path, case):
+    """Issue 13: a history file that could not be opened raised from prompt_toolkit's key
+    handler on every line. Here its folder cannot be made (its parent is a file), or is
+    removed after the prompt started: the lines still run, the history is kept in memory
+    (Up still recalls them), and that is said once."""
+    import shutil
+    if case == "unwritable from the start":
+        (tmp_path / "afile").write_text("")
+        history = tmp_path / "afile" / "logs" / ".history"
+    else:
+        history = tmp_path / "logs" / ".history"
+
+    async def session():
+        st = RecordingStation()
+        printed: list[str] = []
+        with create_pipe_input() as inp:
+            prompt = asyncio.create_task(run_prompt(st, input=inp, output=DummyOutput(), history_file=history,
+                                                    write=printed.append, refresh=0.02))
+            if case == "fails while typing":
+                await until(history.exists, "the history file made")
+                shutil.rmtree(history.parent)
+            inp.send_text("arm\n")
+            await until(lambda: len(st.calls) == 1, "arm")
+            inp.send_text("land\n")
+            await until(lambda: len(st.calls) == 2, "land")
+            inp.send_text("\x1b[A\x1b[A\r")  # Up twice recalls 'arm' from the in-memory history
+            await until(lambda: len(st.calls) == 3, "recalled")
+            inp.send_text("quit\n")
+            await asyncio.wait_for(prompt, 5)
+        return st, printed
+
+    st, printed = asyncio.run(session())
+    assert st.calls == [("D1", "arm"), ("D1", "land"), ("D1", "arm")]
+    said = [p for p in printed if "kept in memory" in p]
+    assert len(said) == 1 and str(history) in said[0] and "\n" not in said[0], printed
+
+
 def test_prompt_ends_at_end_of_input():
     async def session():
         st = RecordingStation()
