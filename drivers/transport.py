@@ -458,12 +458,16 @@ class Transport:
     # -- writing -----------------------------------------------------------
 
     def encode(self, msg: Any) -> bytes:
-        """Pack ``msg`` with our system/component id and the next sequence number."""
-        return msg.pack(self.codec)
+        """Pack ``msg`` with our system/component id and the next sequence number (pack()
+        alone does not advance it; a receiver, and a .tlog's reader, count lost packets by
+        the sequence)."""
+        buf = msg.pack(self.codec)
+        self.codec.seq = (self.codec.seq + 1) % 256
+        return buf
 
     def send(self, msg: Any, sysid: int | None = None) -> None:
         """Send a pymavlink message to ``sysid`` (its source address on udpin), or to all."""
-        self.send_bytes(msg.pack(self.codec), sysid)
+        self.send_bytes(self.encode(msg), sysid)
 
     def send_bytes(self, buf: bytes, sysid: int | None = None) -> None:
         """Send one packed frame (or several); recorded to the .tlog when it goes out (a
