@@ -105,10 +105,7 @@ def say(page, line: str) -> dict:
     """Type a line into the interpreter, press Enter, return the reply the page shows."""
     n = page.evaluate("gs.state.lastReply ? gs.state.lastReply.line + '#' + performance.now() : ''")
     page.fill("#gs-line", line)
-    # the input's value reaches the server as its own event; a person types slower than
-    # Playwright, so let it land before the key that submits it
-    page.wait_for_timeout(1000)
-    page.press("#gs-line", "Enter")
+    page.press("#gs-line", "Enter")  # the typed value travels with the key event (no pause needed)
     page.wait_for_function("(n) => gs.state.lastReply && gs.state.lastReply.line === %s" % json.dumps(line)
                            + " && (gs.state.lastReply.line + '#' !== n || true)", arg=n, timeout=15000)
     return page.evaluate("gs.state.lastReply")
@@ -276,9 +273,13 @@ def test_a_token_guards_the_page_and_its_websocket(browser):
 # --- end to end: groundstation sim --ui ---------------------------------------------------
 
 
-def test_sim_ui_end_to_end(browser):
+def test_sim_ui_end_to_end(browser, tmp_path):
     port = free_port()
-    cmd = [sys.executable, "-m", "groundstation", "sim", "--ui", "--ui-port", str(port)]
+    # stdin is no terminal here, so the prompt is off and the run lasts as long as its
+    # script: one that only waits leaves the drone to the page (served() ends it by SIGINT)
+    script = tmp_path / "page.txt"
+    script.write_text("wait 900s\n")
+    cmd = [sys.executable, "-m", "groundstation", "sim", "--ui", "--ui-port", str(port), "--script", str(script)]
     with served(cmd, port, "ui_sim.log"), open_page(browser, f"http://127.0.0.1:{port}/") as (page, errors):
         drone = page.evaluate("gs.state.frame.selected")
         start = drone_mesh_position(page, drone)

@@ -332,8 +332,8 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
     drone_sel.on_value_change(on_drone)
     cam_sel.on_value_change(on_camera)
 
-    async def submit() -> None:
-        line = (line_in.value or "").strip()
+    async def submit(typed: str | None = None) -> None:
+        line = ((line_in.value or "") if typed is None else typed).strip()
         if not line:
             return
         history.add(line)
@@ -349,7 +349,14 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         line_in.value = new
         suggestions.text = "  ".join(matches[:20]) if len(matches) > 1 else ""
 
-    line_in.on("keydown.enter", submit)
+    async def on_enter(e) -> None:
+        # the value the browser had when Enter went down travels with the key event: the
+        # input's own value update is a separate message that may land after it (it did
+        # under load, and the line was lost)
+        await submit(e.args if isinstance(e.args, str) else None)
+
+    line_in.on("keydown", on_enter,
+               js_handler="(e) => { if (e.key === 'Enter' && !e.isComposing) emit(e.target.value) }")
     line_in.on("keydown.tab.prevent", on_tab)
     line_in.on("keydown.up.prevent", lambda: line_in.set_value(history.back()))
     line_in.on("keydown.down.prevent", lambda: line_in.set_value(history.forward()))
