@@ -480,6 +480,19 @@ async def _watch_events(station: Station, write: Callable[[str], None], period: 
         await asyncio.sleep(period)
 
 
+def stdin_is_terminal() -> bool:
+    """Whether the prompt can run: prompt_toolkit on a standard input that is not a
+    terminal (a service manager, a container, a script, ssh without a tty) warns "Input is
+    not a terminal" and ends at its end of input, which ended a station whose operator
+    works from the web page; the CLI turns the prompt off instead (issue 13)."""
+    import os
+    import sys
+    try:
+        return os.isatty(sys.stdin.fileno())
+    except (AttributeError, ValueError, OSError):  # closed, or replaced by an object without a descriptor
+        return False
+
+
 def prompt_history(history_file: str | Path | None, say: Callable[[str], None]):
     """The prompt's history: ``history_file`` (its folder created) when it can be written,
     else in memory, said once through ``say``. prompt_toolkit's FileHistory raises from
@@ -670,5 +683,5 @@ __all__ = [
     "Clock", "Control", "CONTROLS", "LoopClock", "OperatorCommand", "OperatorError", "Psl", "ScriptError",
     "ScriptLine", "completions", "execute_command", "format_command", "format_status", "help_text",
     "parse_line", "parse_script", "parse_seconds", "prompt_history", "psl_words", "read_script", "run_prompt",
-    "run_script",
+    "run_script", "stdin_is_terminal",
 ]

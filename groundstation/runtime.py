@@ -1046,7 +1046,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where each drone's own pose comes from (vehicle: LOCAL_POSITION_NED + ATTITUDE)")
     parser.add_argument("--config", default=None, metavar="DIR", help="a folder of TOML files over the defaults")
     parser.add_argument("--log", default=None, metavar="FILE", help="flight log (default: log_dir/fly-<time>.gslog)")
-    parser.add_argument("--script", default=None, metavar="FILE", help="run this script, then stay at the prompt")
+    parser.add_argument("--script", default=None, metavar="FILE",
+                        help="run this script, then stay at the prompt (without a terminal: then stop, or with "
+                             "--ui stay until SIGINT/SIGTERM)")
     parser.add_argument("--zenoh", action="store_true",
                         help="also publish telemetry and take commands on zenoh (station.toml telemetry_zenoh)")
     try:
@@ -1123,6 +1125,40 @@ def checked_ui_options(args: argparse.Namespace) -> dict | None:
     return ui_options(args)
 
 
+def cancel_on_signals(task: asyncio.Future, signals: Sequence[Any]) -> Callable[[], str | None]:
+    """Let ``signals`` (SIGINT, SIGTERM) cancel ``task`` for a clean stop (the drones landed,
+    the log closed), said once on stderr: a station without a terminal is stopped by its
+    service manager's SIGTERM or a Ctrl-C, not by ``quit``. Returns a function that removes
+    the handlers and gives the name of the signal that came (None if none did)."""
+    loop = asyncio.get_running_loop()
+    came: list[str] = []
+
+    def stop(name: str) -> None:
+        if not came:
+            came.append(name)
+            print(f"{name}: stopping", file=sys.stderr, flush=True)
+        task.cancel()
+
+    for sig in signals:
+        loop.add_signal_handler(sig, stop, sig.name)
+
+    def restore() -> str | None:
+        for sig in signals:
+            loop.remove_signal_handler(sig)
+        return came[0] if came else None
+
+    return restore
+
+
+def headless_note(url: str | None, zenoh: bool, then: str) -> str:
+    """The one line said when standard input is no terminal and the prompt is off."""
+    ways = [f"the web page at {url}"] if url else []
+    if zenoh:
+        ways.append("zenoh (gs/<drone>/command)")
+    how = f"commands through {' and '.join(ways)}" if ways else "no commands but the script's"
+    return f"no terminal on stdin: the prompt is off; {how}; {then}"
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         cfg = load_station_config(args.config)
@@ -1136,10 +1172,18 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from groundstation.operator import stdin_is_terminal
+    tty = stdin_is_terminal()
+    if not tty and ui_opts is None and not args.script:
+        print("error: no terminal on stdin for the prompt: give --script FILE (runs it, then stops) or --ui "
+              "(commands through the web page)", file=sys.stderr)
+        return 2
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log_path = Path(args.log) if args.log else default_log_path(cfg, "fly")
+    zenoh_on = bool(args.zenoh or cfg.telemetry_zenoh)
 
     async def main() -> int:
+        import signal
         from groundstation.operator import parse_script, run_prompt, run_script
         clock = Clock(1.0)
         rt = await connect_station(cfg, config, clock, urls, config_dir=args.config, log_path=log_path,
@@ -1147,22 +1191,43 @@ def run(args: argparse.Namespace) -> int:
         if args.drone_pose == "vehicle":
             rt.vehicle_pose = set(rt.drone_loops)
         mocap = asyncio.get_running_loop().create_task(rt.run_mocap(args.mocap))
-        if args.zenoh or cfg.telemetry_zenoh:
+        if zenoh_on:
             rt.serve_zenoh()
         await rt.start()
         ui = None
         if ui_opts is not None:
             from groundstation.ui import serve_ui
-            ui = asyncio.get_running_loop().create_task(
-                serve_ui(rt, **ui_opts, on_ready=lambda url: print(f"web interface: {url}", flush=True)))
-        try:
+
+            def ready(url: str) -> None:
+                print(f"web interface: {url}", flush=True)
+                if not tty:
+                    print(headless_note(url, zenoh_on, "until SIGINT or SIGTERM"), flush=True)
+            ui = asyncio.get_running_loop().create_task(serve_ui(rt, **ui_opts, on_ready=ready))
+        elif not tty:
+            print(headless_note(None, zenoh_on, f"running {args.script}, then stopping"), flush=True)
+
+        async def session() -> None:
             if args.script:
                 text = Path(args.script).read_text(encoding="utf-8")
                 await run_script(rt, parse_script(text, args.script), clock)
-            # beside the flight log (whose folder exists: the log made it), not log_dir, which
-            # need not exist when --log points elsewhere (issue 13)
-            await run_prompt(rt, history_file=log_path.parent / ".history", clock=clock)
+            if tty:
+                # beside the flight log (whose folder exists: the log made it), not log_dir,
+                # which need not exist when --log points elsewhere (issue 13)
+                await run_prompt(rt, history_file=log_path.parent / ".history", clock=clock)
+            elif ui is not None:
+                await ui  # the web page is the operator's: until a signal (or the UI fails)
+
+        work = asyncio.get_running_loop().create_task(session())
+        # on a terminal Ctrl-C is the prompt's (a key); without one it stops the station too
+        restore = cancel_on_signals(work, (signal.SIGTERM,) if tty else (signal.SIGINT, signal.SIGTERM))
+        try:
+            try:
+                await work
+            except asyncio.CancelledError:
+                if restore() is None:  # not a signal of ours: the run itself is being cancelled
+                    raise
         finally:
+            restore()
             for task in (mocap, ui):
                 if task is not None:
                     task.cancel()
@@ -1174,6 +1239,6 @@ def run(args: argparse.Namespace) -> int:
         return asyncio.run(main())
     except KeyboardInterrupt:
         return 130
-    except (ConfigError, OSError) as exc:
+    except (ConfigError, OSError, ValueError) as exc:  # ValueError: the UI's (a busy --ui-port)
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -3,7 +3,8 @@
 The world (fakes/world.py: SITL fakes, the NatNet fake, the scenario's scripted actors) runs
 in a process of its own; this process is the ground station exactly as in ``fly``: MAVLink
 over TCP to each SITL, NatNet over UDP, the fixed-rate loop, the prompt or a script. With
-``--json`` or ``--script`` it runs the script (default: the scenario's own) to the end and
+``--json`` or ``--script``, or with no terminal on stdin (the prompt off; ``--ui`` then serves
+the page while it runs), it runs the script (default: the scenario's own) to the end and
 prints a summary (:func:`summarize`); ``--speed N`` runs world and station N times faster
 than real time, and the summary says when the machine could not keep up.
 
@@ -269,13 +270,46 @@ def take_scenario(base: Any, path: str) -> Any:
 
 async def run_simulation(scenario: str, *, script: str | None, speed: float, seed: int = 0,
                          config_dir: str | None = None, log_path: str | Path | None = None,
-                         interpolation: str = "framing", on_reply=None, take: str | None = None) -> dict:
-    """Fly ``script`` (text; default the scenario's own) in the simulated world; the summary."""
+                         interpolation: str = "framing", on_reply=None, take: str | None = None,
+                         ui: dict | None = None, on_ui_ready=None, stop_signals: Sequence[Any] = ()) -> dict:
+    """Fly ``script`` (text; default the scenario's own) in the simulated world; the summary.
+
+    ``ui`` (``serve_ui`` options) serves the web interface while the script runs: a
+    station without a terminal (no prompt) is operated from the page until the script ends
+    (issue 13). ``stop_signals`` (SIGINT, SIGTERM) cut the script short and still give the
+    summary of what flew."""
     from groundstation.operator import parse_script, run_script
+    from groundstation.runtime import cancel_on_signals
     async with Simulation(scenario, speed=speed, seed=seed, config_dir=config_dir, log_path=log_path,
                           interpolation=interpolation, take=take) as sim:
         text = sim.scenario.script if script is None else script
-        replies = await run_script(sim.runtime, parse_script(text, f"{scenario} script"), sim.clock)
+        lines = parse_script(text, f"{scenario} script")
+        loop = asyncio.get_running_loop()
+        serving = None
+        if ui is not None:
+            from groundstation.ui import serve_ui
+            serving = loop.create_task(serve_ui(sim.runtime, **ui, on_ready=on_ui_ready))
+        replies: list = []
+        work = loop.create_task(run_script(sim.runtime, lines, sim.clock, lambda _sl, r: replies.append(r)))
+        restore = cancel_on_signals(work, stop_signals)
+        try:
+            if serving is not None:
+                await asyncio.wait({work, serving}, return_when=asyncio.FIRST_COMPLETED)
+                if serving.done() and not work.done():  # the page is the operator's: no page, no run
+                    work.cancel()
+                    await asyncio.gather(work, return_exceptions=True)
+                    serving.result()
+                    raise RuntimeError("the web interface stopped")
+            try:
+                await work
+            except asyncio.CancelledError:
+                if restore() is None:
+                    raise
+        finally:
+            restore()
+            if serving is not None:
+                serving.cancel()
+                await asyncio.gather(serving, return_exceptions=True)
         out = sim.summary()
         out["scenario"] = scenario
         out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message} for r in replies]
@@ -421,25 +455,40 @@ def run(args: argparse.Namespace) -> int:
         summary.update(scenario=f"replay of {take}", flight_log=str(log_path))
         print(json.dumps(summary) if args.json else format_summary(summary))
         return 0
-    batch = args.json or args.script is not None
-    if batch and not getattr(args, "ui", False):
-        from groundstation.operator import OperatorError
-        try:
-            summary = asyncio.run(run_simulation(args.scenario, script=script, speed=args.speed, seed=args.seed,
-                                                 config_dir=args.config, log_path=log_path,
-                                                 interpolation=args.interpolation, take=take))
-        except (ConfigError, OperatorError, RuntimeError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 1
-        summary["flight_log"] = str(log_path)
-        print(json.dumps(summary) if args.json else format_summary(summary))
-        return 0
+    from groundstation.operator import stdin_is_terminal
     try:
         ui_opts = checked_ui_options(args)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    return asyncio.run(_interactive(args, log_path, script, ui_opts))
+    batch = args.json or args.script is not None
+    tty = stdin_is_terminal()
+    if tty and (ui_opts is not None or not batch):
+        return asyncio.run(_interactive(args, log_path, script, ui_opts))
+    # the script to its end and a summary: asked for (--json, --script), or no terminal for
+    # the prompt (a service, a container, ssh without a tty): then --ui is the operator's
+    import signal
+    from groundstation.runtime import headless_note
+    said = sys.stderr if args.json else sys.stdout  # --json: stdout is the summary alone
+    which = args.script or f"the {args.scenario} script"
+
+    def ready(url: str) -> None:
+        print(f"web interface: {url}", file=said, flush=True)
+        if not tty:
+            print(headless_note(url, False, f"running {which} to its end"), file=said, flush=True)
+    if not tty and ui_opts is None and not batch:
+        print(headless_note(None, False, f"running {which} to its end"), file=said, flush=True)
+    try:
+        summary = asyncio.run(run_simulation(args.scenario, script=script, speed=args.speed, seed=args.seed,
+                                             config_dir=args.config, log_path=log_path,
+                                             interpolation=args.interpolation, take=take, ui=ui_opts,
+                                             on_ui_ready=ready, stop_signals=(signal.SIGINT, signal.SIGTERM)))
+    except (ConfigError, RuntimeError, ValueError) as exc:  # ValueError: a bad script line, a busy --ui-port
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    summary["flight_log"] = str(log_path)
+    print(json.dumps(summary) if args.json else format_summary(summary))
+    return 0
 
 
 async def _interactive(args: argparse.Namespace, log_path: Path, script: str | None,

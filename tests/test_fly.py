@@ -148,3 +148,68 @@ def test_fly_prompt_on_a_terminal_with_the_log_elsewhere(tmp_path):
     history = (logs / ".history").read_text()
     assert "status" in history and "MS on A lfet" in history
     assert not (here / "flightlogs").exists()
+
+
+def test_fly_without_a_terminal_needs_a_script_or_the_web_page():
+    """No terminal and neither --script nor --ui: nothing could command the drone, so say
+    what to give, in one line, before connecting to anything."""
+    out = subprocess.run([sys.executable, "-m", "groundstation", "fly", "--vehicle", "tcp:127.0.0.1:9"],
+                         stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out
+    assert out.stderr.strip() == ("error: no terminal on stdin for the prompt: give --script FILE (runs it, then "
+                                  "stops) or --ui (commands through the web page)"), out.stderr
+    assert out.stdout == ""
+
+
+def test_fly_ui_without_a_terminal_runs_until_sigterm(tmp_path):
+    """Issue 13: ``fly --ui`` under a service manager (stdin not a terminal) ended at once.
+    Now the prompt is off, said once, the page and its commands work, and SIGTERM stops the
+    station cleanly (exit 0, the flight log closed)."""
+    import json
+    import signal
+    import socket
+    import urllib.error
+    import urllib.request
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        ui_port = s.getsockname()[1]
+    log = tmp_path / "ui.gslog"
+    sitl, url = _start(["sitl", "--autopilot", "px4", "--port", "0"], r"listening on (tcp:\S+)")
+    natnet, port = _start(["mocap", "serve", "--scenario", "paper-1", "--command-port", "0", "--data-port", "0"],
+                          r"command port (\d+)")
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "groundstation", "fly", "--vehicle", url, "--mocap",
+                                 f"natnet://127.0.0.1:{port}", "--drone-pose", "vehicle", "--ui", "--ui-port",
+                                 str(ui_port), "--log", str(log)],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            seen = []  # up to the note, which is said once the page listens
+            while not (seen and seen[-1].startswith("no terminal on stdin")) and (line := proc.stdout.readline()):
+                seen.append(line)
+            state = None
+            end = time.monotonic() + 60
+            while state is None and proc.poll() is None and time.monotonic() < end:
+                try:
+                    with urllib.request.urlopen(f"http://127.0.0.1:{ui_port}/api/state", timeout=2) as r:
+                        state = json.load(r)
+                except (urllib.error.URLError, ConnectionError, TimeoutError):
+                    time.sleep(0.2)
+            alive = proc.poll() is None
+            proc.send_signal(signal.SIGTERM)
+            out, _ = proc.communicate(timeout=60)
+            out = "".join(seen) + out
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    finally:
+        for p in (sitl, natnet):
+            p.terminate()
+            p.wait(10)
+    assert state is not None and state["drones"] == ["D1"] and alive, out[-2000:]
+    assert proc.returncode == 0, out[-3000:]
+    assert out.count("no terminal on stdin: the prompt is off; commands through the web page at "
+                     f"http://127.0.0.1:{ui_port}/") == 1, out
+    assert "SIGTERM: stopping" in out and f"flight log: {log}" in out, out
+    assert "Input is not a terminal" not in out and "Traceback" not in out, out
+    assert read_log(log).records  # written and closed

@@ -178,3 +178,43 @@ def test_sim_list_and_json_from_the_command_line():
     out = subprocess.run([sys.executable, "-m", "groundstation", "sim", "--scenario", "nope", "--json"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "nope" in out.stderr and "paper-1" in out.stderr
+
+
+def test_sim_ui_without_a_terminal_is_operated_from_the_page_until_its_script_ends(tmp_path):
+    """Issue 13: ``sim --ui`` with stdin not a terminal (a service, a container, ssh without
+    a tty) ended at once ("Input is not a terminal"). Now the prompt is off, said once, the
+    page is served while the scenario's script flies, and the run ends with its summary."""
+    import socket
+    import urllib.error
+    import urllib.request
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    log = tmp_path / "ui.gslog"
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "--scenario", "paper-1", "--ui",
+                             "--ui-port", str(port), "--speed", "2", "--log", str(log)],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    page = None
+    try:
+        end = time.monotonic() + 60
+        while page is None and proc.poll() is None and time.monotonic() < end:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as r:
+                    page = (r.status, r.read().decode("utf-8", "replace"))
+            except (urllib.error.URLError, ConnectionError, TimeoutError):
+                time.sleep(0.2)
+        running_when_served = proc.poll() is None
+        out, _ = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert page is not None and page[0] == 200 and "Ground station" in page[1], out[-2000:]
+    assert running_when_served, out[-2000:]
+    assert proc.returncode == 0, out[-3000:]
+    assert out.count("no terminal on stdin: the prompt is off; commands through the web page at "
+                     f"http://127.0.0.1:{port}/") == 1, out
+    assert "Input is not a terminal" not in out and "Traceback" not in out, out
+    assert "scenario paper-1:" in out and "  refused: '" not in out, out  # the summary; every line taken
+    ops = [r["line"] for r in read_log(log).records if r["kind"] == "operator"]
+    assert ops[:2] == ["takeoff 1.6", "MS on A front"] and ops[-1] == "land", ops
