@@ -86,6 +86,11 @@ class _Terminal:
                 return
             self.raw += data
 
+    def drained(self) -> str:
+        """Everything the child wrote: the reader ends once no process holds the terminal."""
+        self._thread.join(10)
+        return self.text
+
     @property
     def text(self) -> str:
         return ANSI.sub("", self.raw.decode("utf-8", "replace"))
@@ -141,7 +146,7 @@ def test_fly_prompt_on_a_terminal_with_the_log_elsewhere(tmp_path):
         for p in (sitl, natnet):
             p.terminate()
             p.wait(10)
-    screen = term.text
+    screen = term.drained()
     assert rc == 0, screen[-3000:]
     assert "Traceback" not in screen and "Press ENTER" not in screen and "Unhandled exception" not in screen, screen
     assert "flight log: " in screen
@@ -213,3 +218,39 @@ def test_fly_ui_without_a_terminal_runs_until_sigterm(tmp_path):
     assert "SIGTERM: stopping" in out and f"flight log: {log}" in out, out
     assert "Input is not a terminal" not in out and "Traceback" not in out, out
     assert read_log(log).records  # written and closed
+
+
+def test_sigterm_at_the_prompt_stops_fly_cleanly(tmp_path):
+    """A service manager's SIGTERM while the director's prompt is open (on a terminal):
+    the station stops as after ``quit`` (the log closed, exit 0), no traceback."""
+    import os
+    import signal
+    log = tmp_path / "term.gslog"
+    sitl, url = _start(["sitl", "--autopilot", "px4", "--port", "0"], r"listening on (tcp:\S+)")
+    natnet, port = _start(["mocap", "serve", "--scenario", "paper-1", "--command-port", "0", "--data-port", "0"],
+                          r"command port (\d+)")
+    term = _Terminal()
+    env = dict(os.environ, TERM="xterm", PROMPT_TOOLKIT_NO_CPR="1", PYTHONUNBUFFERED="1")
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "groundstation", "fly", "--vehicle", url, "--mocap",
+                                 f"natnet://127.0.0.1:{port}", "--drone-pose", "vehicle", "--log", str(log)],
+                                stdin=term.slave, stdout=term.slave, stderr=term.slave, env=env,
+                                start_new_session=True)
+        term.start()
+        try:
+            term.wait_for("D1>", proc)
+            proc.send_signal(signal.SIGTERM)
+            rc = proc.wait(60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    finally:
+        for p in (sitl, natnet):
+            p.terminate()
+            p.wait(10)
+    screen = term.drained()
+    assert rc == 0, screen[-3000:]
+    assert "SIGTERM: stopping" in screen and "flight log: " in screen, screen[-3000:]
+    assert "Traceback" not in screen and "Unhandled exception" not in screen, screen
+    assert read_log(log).records
