@@ -51,5 +51,8 @@ def test_a_remote_prompt_takes_off_directs_and_is_refused_a_bad_sentence(tmp_pat
     assert up.ok and shot.ok, (up, shot)
     assert not bad.ok and "Q" in bad.message
     assert not unknown.ok and "D9" in unknown.message
+    # the drone travels in Reply.drone, not in the message: the remote prompt names it once
+    assert up.drone == shot.drone == bad.drone == "D1"
+    assert up.message == "taking off to 1.50 m" and shot.message == "MS on A front", (up, shot)
     assert tel.armed and tel.shot == "MS on A front" and tel.position[2] > 1.2
     assert scene is not None and "A" in scene["actors"]
