@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from drivers.ardupilot import ArduPilotDialect  # noqa: E402
-from drivers.vehicle import Vehicle  # noqa: E402
+from groundstation.drivers.ardupilot import ArduPilotDialect  # noqa: E402
+from groundstation.drivers.vehicle import Vehicle  # noqa: E402
 from groundstation.types import AttitudeCommand  # noqa: E402
 
 

@@ -16,10 +16,10 @@ import statistics
 import time
 from pathlib import Path
 
-from fakes.natnet import NatNetServer
+from groundstation.fakes.natnet import NatNetServer
 from groundstation.types import Pose
 from groundstation.world import Tracker, load_tracker_config
-from mocap import natnet as nn
+from groundstation.mocap import natnet as nn
 
 
 def parse_rate(version, n_bodies: int = 10, seconds: float = 1.0) -> float:

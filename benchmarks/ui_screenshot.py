@@ -42,8 +42,14 @@ def main() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "--ui", "--ui-port", str(port)],
-                            cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # no terminal on stdin: sim would fly the scenario's own script; one that only waits
+    # leaves the drone to the page
+    import tempfile
+    script = Path(tempfile.mkdtemp(prefix="gs-shot-")) / "page.txt"
+    script.write_text("wait 900s\n")
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "--ui", "--ui-port", str(port),
+                             "--script", str(script)],
+                            cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for _ in range(600):
             try:

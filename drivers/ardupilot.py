@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from groundstation import frames
 from groundstation.types import AttitudeCommand
 
-from drivers.errors import ModeError
+from groundstation.drivers.errors import ModeError
 
 MODES: dict[int, str] = dict(mavutil.mode_mapping_acm)
 MODE_NUMBERS: dict[str, int] = {name: num for num, name in MODES.items()}

@@ -25,9 +25,9 @@ from groundstation import frames
 from groundstation.config import ConfigError
 from groundstation.types import AttitudeCommand
 
-from drivers import ardupilot, px4
-from drivers.errors import DriverError, ParamError
-from drivers.vehicle import Vehicle
+from groundstation.drivers import ardupilot, px4
+from groundstation.drivers.errors import DriverError, ParamError
+from groundstation.drivers.vehicle import Vehicle
 
 EXIT_OK, EXIT_FAILED, EXIT_ERROR = 0, 1, 2
 

@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from groundstation import frames
 from groundstation.types import AttitudeCommand
 
-from drivers.errors import ModeError
+from groundstation.drivers.errors import ModeError
 
 MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
         8: "RATTITUDE"}

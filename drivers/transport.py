@@ -39,11 +39,11 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation.clock import monotonic
-from drivers.errors import ConnectError
-from drivers.link import (BadPacket, DuplicateSystem, Event, Ignored, LinkState)
-from drivers.settings import VehicleSettings
+from groundstation.drivers.errors import ConnectError
+from groundstation.drivers.link import (BadPacket, DuplicateSystem, Event, Ignored, LinkState)
+from groundstation.drivers.settings import VehicleSettings
 
-log = logging.getLogger("drivers.transport")
+log = logging.getLogger("groundstation.drivers.transport")
 
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8

@@ -29,15 +29,15 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from groundstation import frames
 from groundstation.types import AttitudeCommand, Pose, Quat, VehicleStatus
 
-from drivers import ardupilot, px4
-from drivers.errors import (CommandError, CommandTimeout, ConnectError, DriverError, DuplicateSystemError,
+from groundstation.drivers import ardupilot, px4
+from groundstation.drivers.errors import (CommandError, CommandTimeout, ConnectError, DriverError, DuplicateSystemError,
                             LinkLostError, ModeError, ParamError, StreamStopped)
-from drivers.link import (CommandAck, DuplicateSystem, Event, Heartbeat, LinkBack, LinkLost,
+from groundstation.drivers.link import (CommandAck, DuplicateSystem, Event, Heartbeat, LinkBack, LinkLost,
                           Message, AUTOPILOT_NAMES)
-from drivers.settings import VehicleSettings, load_settings
-from drivers.transport import TlogSpec, Transport
+from groundstation.drivers.settings import VehicleSettings, load_settings
+from groundstation.drivers.transport import TlogSpec, Transport
 
-log = logging.getLogger("drivers.vehicle")
+log = logging.getLogger("groundstation.drivers.vehicle")
 
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_IN_PROGRESS = 5

@@ -20,7 +20,7 @@ from typing import Callable, Mapping
 from groundstation.clock import monotonic
 from groundstation.frames import enu_q_to_motive, enu_to_motive
 from groundstation.types import Pose
-from mocap import natnet as nn
+from groundstation.mocap import natnet as nn
 
 CLOCK_HZ = 1_000_000_000
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import asyncio
 
-from fakes.actors import load_scenario
-from fakes.natnet import NatNetServer
+from groundstation.fakes.actors import load_scenario
+from groundstation.fakes.natnet import NatNetServer
 from groundstation.config import ConfigError
-from mocap.natnet import NatNetVersionError, load_mocap_raw, parse_version
+from groundstation.mocap.natnet import NatNetVersionError, load_mocap_raw, parse_version
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

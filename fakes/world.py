@@ -6,7 +6,7 @@ as on set (MAVLink over TCP per drone, NatNet over UDP), and a fake on a thread 
 ground station's process stalls its event loop (the GIL). Everything here runs ``speed``
 scene seconds per wall second: the SITLs' ``speedup``, the NatNet scene time, the actors.
 
-``python -m fakes.world --scenario paper-1 [--speed 2] [--seed 0]`` prints one JSON line
+``python -m groundstation.fakes.world --scenario paper-1 [--speed 2] [--seed 0]`` prints one JSON line
 ``{"mavlink": {"D1": port, ...}, "natnet": port, "bodies": {...}}`` when it is ready, then
 reads fault-injection lines on stdin (each answered by one line ``ok ...`` or
 ``error ...``) and stops at EOF:
@@ -34,10 +34,10 @@ import sys
 from dataclasses import replace
 from typing import Callable
 
-from fakes.actors import Scenario, load_scenario
+from groundstation.fakes.actors import Scenario, load_scenario
 from groundstation.types import PoseFrame
-from fakes.natnet import NatNetServer
-from fakes.sitl import Sitl
+from groundstation.fakes.natnet import NatNetServer
+from groundstation.fakes.sitl import Sitl
 from groundstation.config import ConfigError
 from groundstation.types import Pose
 
@@ -221,7 +221,7 @@ async def serve(world: World) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m fakes.world", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m groundstation.fakes.world", description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="paper-1")
     p.add_argument("--speed", type=float, default=1.0, help="scene seconds per wall second")
     p.add_argument("--seed", type=int, default=0)
@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         take = None
         if args.take:
-            from mocap.recording import open_frames
+            from groundstation.mocap.recording import open_frames
             take = open_frames(args.take)
         world = World(load_scenario(args.scenario, args.config), args.speed, args.seed, config_dir=args.config,
                       take=take)

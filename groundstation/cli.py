@@ -176,11 +176,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser("sitl", help="run the software autopilot (SITL fake) on 127.0.0.1:5760+10*N",
                        description="A MAVLink autopilot in software, interchangeable with ArduPilot's SITL: "
                                    "a TCP server on 127.0.0.1:5760 (+10 per instance) and --out udp:HOST:PORT.")
-    _delegate(p, "fakes.sitl.cli", command == "sitl")
+    _delegate(p, "groundstation.fakes.sitl.cli", command == "sitl")
     p = sub.add_parser("bench", help="hardware-in-the-loop bench check of a vehicle (props off)",
                        description="Report the autopilot, check the parameters that matter, measure the link; "
                                    "arms only with --arm and a typed confirmation.")
-    _delegate(p, "drivers.bench", command == "bench")
+    _delegate(p, "groundstation.drivers.bench", command == "bench")
     p = sub.add_parser("identify", help="fit the control model from step tests: a recording of a real autopilot, or a flight log",
                        description="Fit the model (tilt lag, drag, yaw lag, climb or hover thrust) with 1-sigma and residual, refuse "
                                    "what the data do not determine, write the rest to control.toml.")
@@ -205,7 +205,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     _delegate(p, "groundstation.report", command == "report")
     mocap = sub.add_parser("mocap", help="motion capture: record, replay, bridge, serve")
     msub = mocap.add_subparsers(dest="mocap_command", required=True)
-    from mocap import cli as mocap_cli
+    from groundstation.mocap import cli as mocap_cli
 
     mocap_cli.add_record_arguments(msub.add_parser(
         "record", help="record a pose stream to a crash-safe .gsrec file",
@@ -218,7 +218,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         description="Share one mocap system with several ground stations over zenoh."))
     p = msub.add_parser("serve", help="stream a scenario's actors (and drones) as a NatNet server",
                         description="The NatNet fake: real NatNet packets of the scripted actors.")
-    _delegate(p, "fakes.natnet_cli", command == "mocap")
+    _delegate(p, "groundstation.fakes.natnet_cli", command == "mocap")
     return parser
 
 

@@ -63,7 +63,7 @@ class VehiclePoses:
     q_ENU<-FLU); ``pose.t`` is when the position arrived (s, the transport's clock)."""
 
     def __init__(self, vehicle: Any) -> None:
-        from drivers.link import Message
+        from groundstation.drivers.link import Message
 
         self._message_type = Message
         self.pose: Pose | None = None

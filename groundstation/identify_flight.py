@@ -178,7 +178,7 @@ async def fly_step_tests(url: str, log_path: str | Path, *, config_dir: str | Pa
     (default: :func:`default_plan`), land; every tick and step in ``log_path``."""
     from dataclasses import replace
 
-    from drivers.vehicle import Vehicle
+    from groundstation.drivers.vehicle import Vehicle
     from groundstation.clock import Clock
     from groundstation.config import load_config
     from groundstation.runtime import DroneConfig, Runtime, load_station_config

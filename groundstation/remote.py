@@ -228,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
     from groundstation.config import ConfigError
     from groundstation.operator import run_prompt
-    from mocap.zenoh import load_zenoh_config, open_session
+    from groundstation.mocap.zenoh import load_zenoh_config, open_session
     try:
         cfg = load_zenoh_config(args.config)
     except ConfigError as exc:

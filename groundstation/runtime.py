@@ -285,7 +285,7 @@ class DroneLoop:
     async def _arm(self) -> None:
         """Arm; while the autopilot's pre-arm checks still fail (it is booting: GPS lock,
         EKF), say so once and retry every second for up to ``arm_wait`` station seconds."""
-        from drivers.errors import CommandError
+        from groundstation.drivers.errors import CommandError
         st = self.station
         end = st.clock.now() + st.cfg.arm_wait
         said = False
@@ -887,7 +887,7 @@ class Runtime:
     async def run_mocap(self, url: str) -> None:
         """Read ``natnet://HOST[:PORT]``, ``zenoh`` or ``replay:FILE`` into the tracker."""
         if url.startswith("natnet://"):
-            from mocap.natnet import NatNetClient
+            from groundstation.mocap.natnet import NatNetClient
             host, _, port = url[len("natnet://"):].partition(":")
             offset = ClockOffset(reset_s=1.0, window_s=10.0)
             async with NatNetClient(host or "127.0.0.1", int(port) if port else 1510, timeout_s=5.0) as client:
@@ -901,14 +901,14 @@ class Runtime:
                     self.feed(PoseFrame(t, {n: replace(p, t=t) for n, p in frame.bodies.items()}))
                     await asyncio.sleep(0)  # a backlog of frames must not starve the ticks
         elif url == "zenoh":
-            from mocap.zenoh import PoseSubscriber, load_zenoh_config
+            from groundstation.mocap.zenoh import PoseSubscriber, load_zenoh_config
             cfg = load_zenoh_config(self.config_dir)
             async with PoseSubscriber(self.zenoh_session(), prefix=cfg.key_prefix, clock=monotonic) as sub:
                 async for frame in sub.frames():
                     self.feed(self.station_frame(frame))
                     await asyncio.sleep(0)
         elif url.startswith("replay:"):
-            from mocap.recording import open_frames
+            from groundstation.mocap.recording import open_frames
             frames_ = open_frames(url[len("replay:"):])
             t0 = self.clock.now()
             first = frames_[0].t if frames_ else 0.0
@@ -922,7 +922,7 @@ class Runtime:
     def zenoh_session(self) -> Any:
         """The process's one zenoh session (mocap.toml [zenoh]), opened on first use."""
         if self._zenoh is None:
-            from mocap.zenoh import load_zenoh_config, open_session
+            from groundstation.mocap.zenoh import load_zenoh_config, open_session
             self._zenoh = open_session(load_zenoh_config(self.config_dir))
         return self._zenoh
 
@@ -1083,7 +1083,7 @@ def vehicle_urls(cfg: StationConfig, given: Sequence[str]) -> dict[str, str]:
 async def connect_station(cfg: StationConfig, config: Config, clock: Clock, urls: Mapping[str, str], *,
                           config_dir: str | None, log_path: Path | None, meta: Mapping[str, Any],
                           stream_slack: float = 4.0, interpolation: str = "framing") -> Runtime:
-    from drivers.vehicle import Vehicle
+    from groundstation.drivers.vehicle import Vehicle
     rt = Runtime(cfg, config, clock, config_dir=config_dir, log_path=log_path, meta=meta,
                  stream_slack=stream_slack, interpolation=interpolation)
     for d in cfg.drones:
@@ -1104,7 +1104,7 @@ def _tlog_spec(rt: Runtime, drone: str) -> Any:
     """``drone``'s link recorded beside the flight log (none without a log), stamped on the
     log's own anchor (its header's ``created`` at its ``t``) so the two map exactly; a
     failing disk is an error event of the drone, the flight goes on."""
-    from drivers.transport import TlogSpec
+    from groundstation.drivers.transport import TlogSpec
     flog = rt.flightlog
     if flog is None:
         return None

@@ -142,7 +142,7 @@ class Simulation:
                  interpolation: str = "framing", take: str | None = None) -> None:
         if not speed > 0:
             raise ConfigError(f"--speed must be positive, got {speed}")
-        from fakes.actors import load_scenario
+        from groundstation.fakes.actors import load_scenario
         self.scenario = load_scenario(scenario, config_dir)
         self.take = take
         if take is not None:
@@ -167,7 +167,7 @@ class Simulation:
         await self.stop()
 
     async def start(self) -> None:
-        cmd = [sys.executable, "-m", "fakes.world", "--scenario", self.scenario.name, "--speed", str(self.speed),
+        cmd = [sys.executable, "-m", "groundstation.fakes.world", "--scenario", self.scenario.name, "--speed", str(self.speed),
                "--seed", str(self.seed)]
         if self.config_dir:
             cmd += ["--config", self.config_dir]
@@ -183,7 +183,7 @@ class Simulation:
             ports = json.loads(line)
         except (asyncio.TimeoutError, ValueError):
             await self._kill()
-            raise RuntimeError(f"the simulated world did not start (python -m fakes.world --scenario "
+            raise RuntimeError(f"the simulated world did not start (python -m groundstation.fakes.world --scenario "
                                f"{self.scenario.name})") from None
         base = load_station_config(self.config_dir)
         camera = base.drones[0].camera if base.drones else ""
@@ -253,8 +253,8 @@ class Simulation:
 def take_scenario(base: Any, path: str) -> Any:
     """``base`` with the take's actors (every body but the drones') and a default script that
     frames the first of them for the take's length."""
-    from fakes.actors import ActorScript
-    from mocap.recording import open_frames
+    from groundstation.fakes.actors import ActorScript
+    from groundstation.mocap.recording import open_frames
     frames = open_frames(path)
     if not frames:
         raise ConfigError(f"{path}: the take has no frames")
@@ -327,10 +327,10 @@ async def run_lockstep(scenario: str, *, script: str | None = None, seed: int = 
     loop, still over loopback sockets, the clock jumping from timer to timer. Nothing
     depends on the machine's speed or load, so the same take, script and seed give the same
     setpoints, tick for tick."""
-    from fakes.actors import load_scenario
-    from fakes.world import World
+    from groundstation.fakes.actors import load_scenario
+    from groundstation.fakes.world import World
     from groundstation.operator import parse_script, run_script
-    from mocap.recording import open_frames
+    from groundstation.mocap.recording import open_frames
     sc = load_scenario(scenario, config_dir)
     frames = None
     if take is not None:
@@ -415,7 +415,7 @@ def format_summary(s: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fakes.actors import load_scenarios
+    from groundstation.fakes.actors import load_scenarios
     try:
         scenarios = load_scenarios(args.config)
     except ConfigError as exc:

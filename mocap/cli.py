@@ -27,7 +27,7 @@ class SourceError(ValueError):
 async def open_source(url: str, config_dir: str | None = None, speed: float = 1.0):
     """An async iterator of PoseFrame for ``url`` (see the module docstring)."""
     if url.startswith("natnet://"):
-        from mocap.natnet import DEFAULT_COMMAND_PORT, NatNetClient, load_natnet_config
+        from groundstation.mocap.natnet import DEFAULT_COMMAND_PORT, NatNetClient, load_natnet_config
 
         host, _, port = url[len("natnet://"):].partition(":")
         if not host:
@@ -42,7 +42,7 @@ async def open_source(url: str, config_dir: str | None = None, speed: float = 1.
         async with NatNetClient.from_config(cfg) as client:
             yield client.frames()
     elif url == "zenoh":
-        from mocap.zenoh import PoseSubscriber, load_zenoh_config, open_session
+        from groundstation.mocap.zenoh import PoseSubscriber, load_zenoh_config, open_session
 
         cfg = load_zenoh_config(config_dir)
         session = open_session(cfg)
@@ -52,7 +52,7 @@ async def open_source(url: str, config_dir: str | None = None, speed: float = 1.
         finally:
             session.close()
     elif url.startswith("replay:"):
-        from mocap.recording import replay
+        from groundstation.mocap.recording import replay
 
         path = url[len("replay:"):]
         if not path:
@@ -78,7 +78,7 @@ async def _limited(frames: AsyncIterator[PoseFrame], seconds: float | None) -> A
 
 
 async def _record(args) -> int:
-    from mocap.recording import record
+    from groundstation.mocap.recording import record
 
     async with open_source(args.source, args.config, args.speed) as frames:
         n = await record(_limited(frames, args.seconds), args.output)
@@ -87,7 +87,7 @@ async def _record(args) -> int:
 
 
 async def _to_zenoh(frames: AsyncIterator[PoseFrame], config_dir: str | None) -> int:
-    from mocap.zenoh import PosePublisher, bridge, load_zenoh_config, open_session
+    from groundstation.mocap.zenoh import PosePublisher, bridge, load_zenoh_config, open_session
 
     cfg = load_zenoh_config(config_dir)
     session = open_session(cfg)
@@ -103,7 +103,7 @@ async def _to_zenoh(frames: AsyncIterator[PoseFrame], config_dir: str | None) ->
 
 async def _to_natnet(frames: AsyncIterator[PoseFrame], bodies: list[str], port: int) -> int:
     """Serve the latest pose of each body as a NatNet server (bodies known in advance)."""
-    from fakes.natnet import NatNetServer
+    from groundstation.fakes.natnet import NatNetServer
 
     latest: dict[str, Pose] = {}
     sources = {name: (lambda name=name: latest.get(name, Pose(0.0, (0.0, 0.0, 0.0)))) for name in bodies}
@@ -117,7 +117,7 @@ async def _to_natnet(frames: AsyncIterator[PoseFrame], bodies: list[str], port: 
 
 
 async def _replay(args) -> int:
-    from mocap.recording import open_frames
+    from groundstation.mocap.recording import open_frames
 
     recorded = open_frames(args.file)
     bodies = sorted({name for f in recorded for name in f.bodies})
@@ -168,8 +168,8 @@ def add_bridge_arguments(p: argparse.ArgumentParser) -> None:
 
 def _run(coro) -> int:
     """Run a command; user errors become one line on stderr and status 2."""
-    from mocap.natnet import NatNetTimeout, NatNetVersionError
-    from mocap.recording import RecordingError
+    from groundstation.mocap.natnet import NatNetTimeout, NatNetVersionError
+    from groundstation.mocap.recording import RecordingError
 
     try:
         return asyncio.run(coro)

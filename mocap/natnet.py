@@ -38,7 +38,7 @@ from groundstation.clock import monotonic
 from groundstation.frames import motive_q_to_enu, motive_to_enu
 from groundstation.types import Pose, PoseFrame
 
-log = logging.getLogger("mocap.natnet")
+log = logging.getLogger("groundstation.mocap.natnet")
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]

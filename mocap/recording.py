@@ -239,7 +239,7 @@ def open_frames(path: str | Path) -> list[PoseFrame]:
     """The frames of a ``.gsrec`` recording or a Motive ``.csv`` take export."""
     p = Path(path)
     if p.suffix.lower() == ".csv":
-        from mocap.motive_csv import read_motive_csv
+        from groundstation.mocap.motive_csv import read_motive_csv
         return read_motive_csv(p)
     return read_recording(p)
 

@@ -19,9 +19,9 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from drivers import ardupilot, px4
-from fakes.sitl.autopilot import make_autopilot
-from fakes.sitl.config import load_settings
+from groundstation.drivers import ardupilot, px4
+from groundstation.fakes.sitl.autopilot import make_autopilot
+from groundstation.fakes.sitl.config import load_settings
 from groundstation import frames
 from groundstation.control import make_controller
 from groundstation.control.estimator import StateEstimator

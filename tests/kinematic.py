@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Mapping
 
-from fakes.actors import actor_pose, load_scenario
+from groundstation.fakes.actors import actor_pose, load_scenario
 from groundstation.config import Config, load_config
 from groundstation.director import direct
 from groundstation.framing.camera import Camera, Orientation, in_frame, project

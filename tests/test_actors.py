@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from fakes.actors import ActorScript, actor_pose, load_scenario, load_scenarios, scenarios_from_raw
+from groundstation.fakes.actors import ActorScript, actor_pose, load_scenario, load_scenarios, scenarios_from_raw
 from groundstation.config import ConfigError
 
 

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from fakes.sitl.config import load_settings
-from fakes.sitl.physics import Demand, PhysicsParams, Quad
+from groundstation.fakes.sitl.config import load_settings
+from groundstation.fakes.sitl.physics import Demand, PhysicsParams, Quad
 from groundstation.config import ConfigError
 from groundstation.control import make_controller
 from groundstation.control.estimator import StateEstimator

@@ -1,6 +1,6 @@
 """The servo control closed through MAVLink on the SITL fake, for both controllers.
 
-The fake runs as its own process (``python -m fakes.sitl``: in this process its physics
+The fake runs as its own process (``python -m groundstation.fakes.sitl``: in this process its physics
 would stall our event loop 100-240 ms through the GIL), in real time. The station flies it
 through its one per-drone loop (groundstation/runtime.py DroneLoop: the same take-off,
 arming, supervisor, setpoint stream as ``fly``), with a bench reference
@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import pytest
 
-from drivers.vehicle import Vehicle
+from groundstation.drivers.vehicle import Vehicle
 from groundstation.clock import Clock
 from groundstation.config import load_config
 from groundstation.control import make_controller
@@ -52,13 +52,13 @@ LAP = 2 * math.pi / W  # s
 
 
 class FakeProcess:
-    """``python -m fakes.sitl`` on a free port, ready to arm at once."""
+    """``python -m groundstation.fakes.sitl`` on a free port, ready to arm at once."""
 
     def __init__(self, autopilot: str, config_dir) -> None:
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             self.port = s.getsockname()[1]
-        self.proc = subprocess.Popen([sys.executable, "-m", "fakes.sitl", "--autopilot", autopilot,
+        self.proc = subprocess.Popen([sys.executable, "-m", "groundstation.fakes.sitl", "--autopilot", autopilot,
                                       "--port", str(self.port), "--config", str(config_dir)],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         line = self.proc.stdout.readline()

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from drivers.link import (BadPacket, CommandAck, DuplicateSystem, Heartbeat, Ignored, LinkBack,
+from groundstation.drivers.link import (BadPacket, CommandAck, DuplicateSystem, Heartbeat, Ignored, LinkBack,
                           LinkLost, LinkState, Message)
 
 A = ("127.0.0.1", 5001)

@@ -19,15 +19,15 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from fakes.sitl import Sitl
+from groundstation.fakes.sitl import Sitl
 from groundstation.config import ConfigError
 from groundstation.types import AttitudeCommand, Pose
 
-from drivers import bench
-from drivers.errors import (CommandError, ConnectError, DuplicateSystemError, LinkLostError, ModeError,
+from groundstation.drivers import bench
+from groundstation.drivers.errors import (CommandError, ConnectError, DuplicateSystemError, LinkLostError, ModeError,
                             ParamError, StreamStopped)
-from drivers.settings import load_settings, parse_settings
-from drivers.vehicle import Vehicle
+from groundstation.drivers.settings import load_settings, parse_settings
+from groundstation.drivers.vehicle import Vehicle
 
 SPEEDUP = 2.0
 FAST = {"ready_delay_s": 0.2}
@@ -368,7 +368,7 @@ def test_two_vehicles_on_one_udpin_port_kept_apart_by_system_id():
         out = (f"udp:127.0.0.1:{port}",)
         async with sitl_thread(autopilot="ardupilot", port=0, outs=out, sysid=1, speedup=SPEEDUP, overrides=FAST), \
                 sitl_thread(autopilot="px4", instance=1, port=0, outs=out, sysid=2, speedup=SPEEDUP, overrides=FAST):
-            from drivers.transport import Transport
+            from groundstation.drivers.transport import Transport
             transport = await Transport.open(f"udpin:127.0.0.1:{port}", settings=load_settings())
             try:
                 v1 = await Vehicle.connect(transport, system_id=1, timeout=5.0)

@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from fakes.sitl.autopilot import make_autopilot
-from fakes.sitl.config import load_settings
+from groundstation.fakes.sitl.autopilot import make_autopilot
+from groundstation.fakes.sitl.config import load_settings
 from groundstation.config import ConfigError
 from groundstation.flight import FloorReference
 from groundstation.runtime import station_config_from_raw

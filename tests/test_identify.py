@@ -332,7 +332,7 @@ def test_step_tests_fly_on_the_conservative_hold_and_fit(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    fake = subprocess.Popen([sys.executable, "-m", "fakes.sitl", "--port", str(port), "--config", str(tmp_path)],
+    fake = subprocess.Popen([sys.executable, "-m", "groundstation.fakes.sitl", "--port", str(port), "--config", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert "listening on" in fake.stdout.readline()

@@ -8,13 +8,13 @@ import asyncio
 
 import pytest
 
-from drivers.vehicle import Vehicle
-from fakes.actors import load_scenario
-from fakes.natnet import NatNetServer
-from fakes.sitl import Sitl
+from groundstation.drivers.vehicle import Vehicle
+from groundstation.fakes.actors import load_scenario
+from groundstation.fakes.natnet import NatNetServer
+from groundstation.fakes.sitl import Sitl
 from groundstation import frames
 from groundstation.world import Tracker, load_tracker_config
-from mocap.natnet import NatNetClient
+from groundstation.mocap.natnet import NatNetClient
 
 
 def test_sitl_truth_and_scripted_actors_through_natnet_into_the_world_state():

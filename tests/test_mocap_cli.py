@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from mocap.natnet import NatNetClient
-from mocap.recording import read_recording
+from groundstation.mocap.natnet import NatNetClient
+from groundstation.mocap.recording import read_recording
 
 TAKE = Path(__file__).parent / "data" / "paper2_take.gsrec"
 
@@ -79,9 +79,9 @@ def free_tcp_port() -> int:
 def test_bridge_republishes_natnet_on_zenoh(tmp_path):
     """`mocap bridge --from natnet://HOST:PORT --to zenoh`, a real process between a NatNet
     server and a zenoh subscriber (loopback, multicast scouting off)."""
-    from fakes.natnet import NatNetServer
+    from groundstation.fakes.natnet import NatNetServer
     from groundstation.types import Pose
-    from mocap.zenoh import PoseSubscriber, ZenohConfig, open_session
+    from groundstation.mocap.zenoh import PoseSubscriber, ZenohConfig, open_session
 
     zport = free_tcp_port()
     (tmp_path / "mocap.toml").write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{zport}"]\nconnect = []\n')

@@ -12,9 +12,9 @@ import uuid
 
 import pytest
 
-from fakes.natnet import NatNetServer
+from groundstation.fakes.natnet import NatNetServer
 from groundstation.types import Pose
-from mocap import natnet as nn
+from groundstation.mocap import natnet as nn
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -110,7 +110,7 @@ def test_config_name_never_streamed_warns(caplog):
             async with nn.NatNetClient("127.0.0.1", srv.command_port, names={"ghost": 42, "A": 1}) as c:
                 f = await c.next_frame(2.0)
                 return f, c.warnings
-    with caplog.at_level(logging.WARNING, logger="mocap.natnet"):
+    with caplog.at_level(logging.WARNING, logger="groundstation.mocap.natnet"):
         frame, warnings = run(go())
     assert "A" in frame.bodies
     assert warnings == ["mocap.toml natnet.bodies: 'ghost' = 42 is neither described nor streamed by "
@@ -154,9 +154,9 @@ def test_config_defaults_load():
 
 _MULTICAST_SCRIPT = r"""
 import asyncio, json
-from fakes.natnet import NatNetServer
+from groundstation.fakes.natnet import NatNetServer
 from groundstation.types import Pose
-from mocap import natnet as nn
+from groundstation.mocap import natnet as nn
 async def main():
     bodies = {"A": lambda t: Pose.from_heading(t, (1.0, 2.0, 1.6), 0.5)}
     async with NatNetServer(bodies, rate_hz=200, multicast_group="239.255.42.99", data_port=15511) as srv:
@@ -198,7 +198,7 @@ def test_multicast_inside_a_private_network_namespace():
 
 def test_serve_cli_runs_and_rejects_a_bad_version(capsys):
     import argparse
-    from fakes import natnet_cli
+    from groundstation.fakes import natnet_cli
     p = argparse.ArgumentParser()
     natnet_cli.add_arguments(p)
     assert natnet_cli.run(p.parse_args(["--scenario", "paper-3", "--seconds", "0.2", "--command-port", "0",

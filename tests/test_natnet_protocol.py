@@ -5,7 +5,7 @@ import struct
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mocap import natnet as nn
+from groundstation.mocap import natnet as nn
 
 F32 = st.floats(width=32, allow_nan=False, allow_infinity=False, min_value=-1e6, max_value=1e6)
 V3 = st.tuples(F32, F32, F32)

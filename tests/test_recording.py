@@ -13,8 +13,8 @@ from groundstation.config import ConfigError
 from groundstation.frames import heading_of_enu_q
 from groundstation.types import Pose, PoseFrame
 from groundstation.world import Tracker
-from mocap.motive_csv import MotiveCsvError, read_motive_csv, write_motive_csv
-from mocap.recording import (HEADER_SIZE, Recorder, RecordingConfig, RecordingError, RecordingReader,
+from groundstation.mocap.motive_csv import MotiveCsvError, read_motive_csv, write_motive_csv
+from groundstation.mocap.recording import (HEADER_SIZE, Recorder, RecordingConfig, RecordingError, RecordingReader,
                              encode_frame, header, load_recording_config, parse, read_recording, record, replay)
 
 DATA = Path(__file__).resolve().parent / "data"

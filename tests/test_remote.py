@@ -8,7 +8,7 @@ import socket
 
 from groundstation.remote import RemoteStation
 from groundstation.sim import Simulation
-from mocap.zenoh import ZenohConfig, open_session
+from groundstation.mocap.zenoh import ZenohConfig, open_session
 
 
 def _free_port() -> int:

@@ -9,8 +9,8 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from fakes.sitl.autopilot import PX4_LAND, PX4_LOITER, PX4_OFFBOARD, PX4_RTL, make_autopilot
-from fakes.sitl.config import load_settings
+from groundstation.fakes.sitl.autopilot import PX4_LAND, PX4_LOITER, PX4_OFFBOARD, PX4_RTL, make_autopilot
+from groundstation.fakes.sitl.config import load_settings
 from groundstation import frames
 from groundstation.config import ConfigError
 

@@ -30,9 +30,9 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from fakes.sitl.autopilot import PX4_LAND, PX4_OFFBOARD, make_autopilot
-from fakes.sitl.config import load_settings
-from fakes.sitl.physics import QuadState
+from groundstation.fakes.sitl.autopilot import PX4_LAND, PX4_OFFBOARD, make_autopilot
+from groundstation.fakes.sitl.config import load_settings
+from groundstation.fakes.sitl.physics import QuadState
 from groundstation import frames
 
 DATA = Path(__file__).parent / "data" / "autopilot"

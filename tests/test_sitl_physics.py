@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import pytest
 
-from fakes.sitl.physics import G, Demand, PhysicsParams, Quad, QuadState
+from groundstation.fakes.sitl.physics import G, Demand, PhysicsParams, Quad, QuadState
 from groundstation import frames
 
 DT = 0.004

@@ -15,7 +15,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from fakes.sitl import Sitl
+from groundstation.fakes.sitl import Sitl
 
 PREARM = 0x10000000
 
@@ -237,7 +237,7 @@ def test_async_api_real_bytes():
 
 def test_cli_prints_where_it_listens_and_exits_cleanly_on_ctrl_c():
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd()] + sys.path))
-    p = subprocess.Popen([sys.executable, "-m", "fakes.sitl", "--autopilot", "px4", "--port", "0", "--speedup", "5"],
+    p = subprocess.Popen([sys.executable, "-m", "groundstation.fakes.sitl", "--autopilot", "px4", "--port", "0", "--speedup", "5"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         line = p.stdout.readline()
@@ -257,7 +257,7 @@ def test_cli_prints_where_it_listens_and_exits_cleanly_on_ctrl_c():
 def test_cli_bad_config_is_one_line_error(tmp_path):
     (tmp_path / "sitl.toml").write_text("[physics]\nmass_kg = -2\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd()] + sys.path))
-    p = subprocess.run([sys.executable, "-m", "fakes.sitl", "--config", str(tmp_path)], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "groundstation.fakes.sitl", "--config", str(tmp_path)], capture_output=True,
                        text=True, env=env, timeout=30)
     assert p.returncode == 2
     assert p.stderr.strip() == "error: sitl.toml: physics.mass_kg: must be positive, got -2"

@@ -19,8 +19,8 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from drivers.settings import parse_settings
-from drivers.transport import TlogRecorder, TlogSpec, Transport, tlog_record, tlog_stamp_us
+from groundstation.drivers.settings import parse_settings
+from groundstation.drivers.transport import TlogRecorder, TlogSpec, Transport, tlog_record, tlog_stamp_us
 from groundstation.cli import main
 from groundstation.clock import run_virtual
 from groundstation.config import ConfigError

@@ -11,10 +11,10 @@ import asyncio
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from drivers import px4
-from drivers.link import CommandAck, Heartbeat, Message
-from drivers.settings import load_settings
-from drivers.vehicle import Vehicle
+from groundstation.drivers import px4
+from groundstation.drivers.link import CommandAck, Heartbeat, Message
+from groundstation.drivers.settings import load_settings
+from groundstation.drivers.vehicle import Vehicle
 
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 DISARMED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED

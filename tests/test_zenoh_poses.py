@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 
 from groundstation.config import ConfigError
 from groundstation.types import Pose, PoseFrame
-from mocap.zenoh import (PAYLOAD_SIZE, PayloadError, PosePublisher, PoseSubscriber, ZenohConfig, body_key,
+from groundstation.mocap.zenoh import (PAYLOAD_SIZE, PayloadError, PosePublisher, PoseSubscriber, ZenohConfig, body_key,
                          body_of_key, bridge, decode_pose, encode_pose, load_zenoh_config, open_session,
                          session_config)
 
@@ -172,7 +172,7 @@ def test_publisher_subscriber_in_one_process_and_bridge():
 CHILD = textwrap.dedent("""
     import json, sys, time
     from groundstation.types import Pose
-    from mocap.zenoh import PosePublisher, ZenohConfig, open_session, session_config
+    from groundstation.mocap.zenoh import PosePublisher, ZenohConfig, open_session, session_config
     cfg = ZenohConfig(listen=(sys.argv[1],), connect=())
     assert json.loads(session_config(cfg).get_json("scouting/multicast/enabled")) is False
     session = open_session(cfg)
@@ -236,7 +236,7 @@ def test_two_processes_on_loopback_without_multicast():
 
 
 def test_clock_offset_maps_a_remote_clock():
-    from mocap.zenoh import ClockOffset
+    from groundstation.mocap.zenoh import ClockOffset
     off = ClockOffset(reset_s=1.0)
     # remote clock = local - 5000 s; latency 2 ms, one sample only 1 ms late
     assert off.local(100.0, 5100.002) == pytest.approx(5100.002)

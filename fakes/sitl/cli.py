@@ -10,7 +10,7 @@ from groundstation.config import ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``python -m fakes.sitl`` / ``groundstation sitl``."""
+    """The options of ``python -m groundstation.fakes.sitl`` / ``groundstation sitl``."""
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
                         help="personality (default ardupilot)")
     parser.add_argument("--instance", type=int, default=0, help="TCP port 5760 + 10*N (default 0)")

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 from groundstation.types import Pose, PoseFrame
-from mocap.recording import Recorder
+from groundstation.mocap.recording import Recorder
 
 RATE = 60.0
 SECONDS = 4.0
