@@ -11,12 +11,20 @@ What it decides:
   driver: messages of unclaimed systems are counted and ignored (their heartbeats are
   still reported, so a driver can choose a system);
 * that one system id lives at one source address: the same sysid from a second address
-  is refused (:class:`DuplicateSystem`) while the first is alive;
+  is refused (:class:`DuplicateSystem`, once per new address) while the first is alive;
+  once a driver has claimed the system its address is *pinned*: no datagram from
+  elsewhere ever moves it, not even after a link loss (pymavlink's udpin follows the
+  last sender, so one spoofed HEARTBEAT would otherwise take a flying drone's setpoints
+  away). A pinned system's impostors are only counted and reported; the driver goes on;
+* a UDP datagram that does not start with a MAVLink start byte is garbage as a whole
+  (one bad packet, never parsed byte by byte: a flood of random datagrams must cost
+  little, and an autopilot's datagrams always start with a packet);
 * link loss: no heartbeat for ``link_loss_s`` (default 3 s) gives :class:`LinkLost`,
   the next heartbeat :class:`LinkBack`.
 
 Counts add up: every decoded message is exactly one of delivered, ignored, refused or
-own (our own system id echoed back); every undecodable chunk is one bad packet.
+own (our own system id echoed back); every undecodable chunk is one bad packet. What
+was dropped is also counted by reason (:data:`DROP_REASONS`, ``LinkStats.dropped``).
 """
 
 from __future__ import annotations
@@ -32,6 +40,28 @@ MAV_AUTOPILOT_INVALID = 8
 MAV_TYPE_GCS = 6
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 AUTOPILOT_NAMES = {3: "ardupilot", 12: "px4"}
+#: why bytes or messages were dropped (the keys of ``LinkStats.dropped``)
+DROP_REASONS = ("impostor source", "foreign sysid", "bad CRC", "garbage", "truncated", "bad signature",
+                "unknown message", "malformed")
+#: parsers kept for stream sources; datagram sources share one (each datagram is whole, so
+#: no state carries over; a flood from many ports must not grow the station's memory)
+_DATAGRAM = object()
+
+
+def bad_reason(text: str) -> str:
+    """The :data:`DROP_REASONS` key of one of pymavlink's BAD_DATA reasons."""
+    low = text.lower()
+    if "crc" in low:
+        return "bad CRC"
+    if "prefix" in low or "garbage" in low:
+        return "garbage"
+    if "truncated" in low:
+        return "truncated"
+    if "signature" in low:
+        return "bad signature"
+    if "unknown" in low:
+        return "unknown message"
+    return "malformed"
 
 
 # --- events -------------------------------------------------------------------
@@ -123,15 +153,25 @@ class Ignored:
 
 @dataclass(frozen=True)
 class DuplicateSystem:
-    """``sysid`` heard from ``source`` while it already lives at ``known_source``: refused."""
+    """``sysid`` heard from ``source`` while it already lives at ``known_source``: refused.
+
+    ``pinned``: a driver already flies ``sysid`` at ``known_source``; the messages from
+    ``source`` are an impostor's (or a misconfigured second vehicle's), counted and dropped,
+    and the driver carries on. Not pinned (before a driver claimed the system): two sources
+    claim one id and nobody can tell which is the vehicle, so connecting is refused."""
 
     t: float
     sysid: int
     source: Source
     known_source: Source
+    pinned: bool = False
 
     @property
     def message(self) -> str:
+        if self.pinned:
+            return (f"system id {self.sysid} heard from {_fmt(self.source)} while the vehicle is pinned at "
+                    f"{_fmt(self.known_source)}: an impostor or a second vehicle with the same system id; "
+                    f"its messages are counted and dropped, the link stays on {_fmt(self.known_source)}")
         return (f"system id {self.sysid} heard from {_fmt(self.source)} while it already "
                 f"talks from {_fmt(self.known_source)}: two vehicles share one system id; "
                 f"messages from {_fmt(self.source)} are refused (give each vehicle its own "
@@ -162,6 +202,11 @@ class LinkStats:
     own: int = 0
     bad: int = 0
     by_type: dict[str, int] = field(default_factory=dict)
+    #: what was dropped, by reason (:data:`DROP_REASONS`): impostor source + foreign sysid
+    #: == refused + ignored; the rest sum to ``bad``
+    dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
+    #: distinct second sources heard for a pinned system id
+    impostor_sources: int = 0
 
 
 @dataclass
@@ -194,8 +239,13 @@ class LinkState:
     # -- claiming ----------------------------------------------------------
 
     def claim(self, sysid: int) -> None:
-        """A driver owns ``sysid``: its messages are delivered from now on."""
+        """A driver owns ``sysid``: its messages are delivered from now on, and the source
+        it talks from now is pinned (see the module docstring)."""
         self.claimed.add(sysid)
+
+    def is_pinned(self, sysid: int) -> bool:
+        """``sysid`` is claimed and its source known: no other source can take it over."""
+        return sysid in self.claimed and sysid in self.systems
 
     def release(self, sysid: int) -> None:
         self.claimed.discard(sysid)
@@ -209,6 +259,8 @@ class LinkState:
 
     def _parser(self, source: Source) -> mavlink.MAVLink:
         parser = self._parsers.get(source)
+        if parser is None and len(self._parsers) >= 64:
+            self._parsers.pop(next(iter(self._parsers)))  # the oldest stream source
         if parser is None:
             parser = mavlink.MAVLink(None, srcSystem=self.own_sysid)
             parser.robust_parsing = True
@@ -220,8 +272,16 @@ class LinkState:
         packet cut at its end is a truncated packet; False (TCP, serial): a stream, the
         rest waits for more bytes."""
         self.stats.bytes += len(data)
-        parser = self._parser(source)
         events: list[Event] = []
+        if datagram:
+            if not data:
+                return events
+            if data[0] not in (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2):
+                return [self._bad(source, t, "garbage: a datagram not starting with a MAVLink start byte",
+                                  len(data))]
+            parser = self._parser(_DATAGRAM)
+        else:
+            parser = self._parser(source)
         try:
             msgs = parser.parse_buffer(bytes(data)) or []
         except Exception as exc:  # robust parsing should not raise; never let it escape
@@ -250,7 +310,14 @@ class LinkState:
 
     def _bad(self, source: Source, t: float, reason: str, size: int) -> BadPacket:
         self.stats.bad += 1
+        key = bad_reason(reason)
+        self.stats.dropped[key] = self.stats.dropped.get(key, 0) + 1
         return BadPacket(t, source, reason, size)
+
+    def _ignored(self, t: float, sysid: int, source: Source, mtype: str) -> Ignored:
+        self.stats.ignored += 1
+        self.stats.dropped["foreign sysid"] += 1
+        return Ignored(t, sysid, source, mtype)
 
     def receive_message(self, msg: Any, source: Source, t: float) -> list[Event]:
         """One decoded pymavlink message from ``source`` at ``t``."""
@@ -266,15 +333,20 @@ class LinkState:
         is_hb = mtype == "HEARTBEAT"
         autopilot_hb = is_hb and msg.autopilot != MAV_AUTOPILOT_INVALID and msg.type != MAV_TYPE_GCS
         if system is not None and system.source != source:
-            if autopilot_hb and system.lost:
-                # the vehicle came back from elsewhere (a reboot, a new port): follow it
+            pinned = sysid in self.claimed
+            if autopilot_hb and system.lost and not pinned:
+                # an unclaimed system came back from elsewhere (a reboot, a new port): follow
+                # it. A claimed one never moves: its driver reconnects to re-pin it.
                 system.source = source
                 system.refused_sources.discard(source)
             else:
                 st.refused += 1
+                st.dropped["impostor source"] += 1
                 if source not in system.refused_sources:
                     system.refused_sources.add(source)
-                    events.append(DuplicateSystem(t, sysid, source, system.source))
+                    if pinned:
+                        st.impostor_sources += 1
+                    events.append(DuplicateSystem(t, sysid, source, system.source, pinned))
                 return events
         if system is None:
             if not autopilot_hb:
@@ -282,8 +354,7 @@ class LinkState:
                 if sysid in self.claimed:
                     self.systems[sysid] = system = _System(source)
                 else:
-                    st.ignored += 1
-                    events.append(Ignored(t, sysid, source, mtype))
+                    events.append(self._ignored(t, sysid, source, mtype))
                     return events
             else:
                 self.systems[sysid] = system = _System(source)
@@ -301,8 +372,7 @@ class LinkState:
                                     msg.custom_mode, msg.system_status, claimed))
             return events
         if not claimed:
-            st.ignored += 1
-            events.append(Ignored(t, sysid, source, mtype))
+            events.append(self._ignored(t, sysid, source, mtype))
             return events
         st.delivered += 1
         if mtype == "COMMAND_ACK":

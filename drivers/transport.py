@@ -8,8 +8,16 @@ only opens the port: bytes are read raw, with the source address, and parsed by 
 sans-IO :class:`~drivers.link.LinkState` (one parser per source), so bad packets are
 counted in one place and two vehicles on one UDP port are kept apart.
 
-Threads: one reader thread blocks in ``select`` (0.1 s) and hands ``(bytes, source,
-t)`` to the loop with ``loop.call_soon_threadsafe``; events are dispatched on the loop.
+Threads: one reader thread blocks in ``select`` (0.1 s) and queues ``(bytes, source,
+t)`` for the loop (one ``call_soon_threadsafe`` per batch, not per datagram); the loop
+handles at most :data:`READ_BATCH` datagrams per turn and leaves the rest for its next
+turn, so a flood of datagrams never starves the control ticks; beyond
+:data:`READ_BACKLOG` waiting datagrams the oldest are dropped (counted). Events are
+dispatched on the loop.
+
+A udpin link pins each claimed vehicle's source address (:meth:`Transport.pin`): replies,
+setpoints and ``conn.last_address`` (where pymavlink's ``mavudp.write`` sends, which its
+``recv`` moves to whoever sent last) stay on the vehicle, whoever else sends to the port.
 UDP writes are non-blocking ``sendto`` on the loop; TCP and serial writes go through a
 writer thread, so a full socket buffer never stalls the loop.
 
@@ -23,6 +31,7 @@ a failing disk is reported once and ends the recording, never the flight.
 from __future__ import annotations
 
 import asyncio
+import collections
 import errno
 import logging
 import queue
@@ -50,6 +59,11 @@ MAV_AUTOPILOT_INVALID = 8
 MAV_STATE_ACTIVE = 4
 
 Callback = Callable[[Event], None]
+
+#: datagrams (or TCP chunks) handled per turn of the event loop
+READ_BATCH = 256
+#: datagrams read but not handled yet beyond which the oldest are dropped
+READ_BACKLOG = 20000
 
 #: the recorder hands its buffer to the file this often (s), and at close
 TLOG_FLUSH_S = 0.5
@@ -267,6 +281,11 @@ class Transport:
         self._wq: queue.SimpleQueue = queue.SimpleQueue()
         self.sent = 0
         self.send_errors = 0
+        self.received = 0  # datagrams / chunks handled by the link state
+        self.backlog_dropped = 0  # read but dropped unhandled (READ_BACKLOG)
+        self._rq: "collections.deque" = collections.deque()
+        self._rq_lock = threading.Lock()
+        self._drain_scheduled = False
         self.closed = False
         #: the link recorder: ``tlog`` given and vehicle.toml ``link.tlog`` on (else None)
         self.tlog: TlogRecorder | None = None
@@ -376,13 +395,59 @@ class Transport:
                     log.exception("subscriber failed on %r", event)
 
     def _on_bytes(self, data: bytes, source: Any, t: float) -> None:
+        self.received += 1
         self._dispatch(self.link.receive_bytes(data, source, t, datagram=self.datagram))
+
+    def _enqueue(self, data: bytes, source: Any, t: float) -> None:
+        """Reader thread: queue one datagram; wake the loop once per batch."""
+        with self._rq_lock:
+            self._rq.append((data, source, t))
+            if len(self._rq) > READ_BACKLOG:
+                self._rq.popleft()
+                self.backlog_dropped += 1
+            if self._drain_scheduled:
+                return
+            self._drain_scheduled = True
+        self._loop.call_soon_threadsafe(self._drain)
+
+    def _drain(self) -> None:
+        """Loop: handle up to READ_BATCH queued datagrams, the rest on the next turn."""
+        with self._rq_lock:
+            n = min(READ_BATCH, len(self._rq))
+            batch = [self._rq.popleft() for _ in range(n)]
+            more = bool(self._rq)
+            self._drain_scheduled = more
+        if more and not self.closed:
+            self._loop.call_soon(self._drain)
+        for data, source, t in batch:
+            self._on_bytes(data, source, t)
+
+    # -- pinning and counters ------------------------------------------------
+
+    def pin(self, sysid: int) -> None:
+        """A driver flies ``sysid``: claim it in the link state (its source is pinned
+        there) and point pymavlink's own reply address (``mavudp.last_address``) at it,
+        so nothing sent on this connection follows another sender."""
+        self.link.claim(sysid)
+        src = self.link.source_of(sysid)
+        if self.is_udp_server and src is not None:
+            self.conn.last_address = src
+
+    def counters(self) -> dict[str, Any]:
+        """What the link received and dropped, by reason (see LinkStats.dropped)."""
+        st = self.link.stats
+        dropped = {k: v for k, v in st.dropped.items() if v}
+        if self.backlog_dropped:
+            dropped["backlog"] = self.backlog_dropped
+        return {"received": self.received, "messages": st.messages, "delivered": st.delivered,
+                "bad": st.bad, "impostor_sources": st.impostor_sources, "dropped": dropped,
+                "dropped_total": sum(dropped.values()), "sent": self.sent, "send_errors": self.send_errors}
 
     # -- reading on the loop (lock-step) ------------------------------------
 
     def _read_ready(self) -> None:
         sock = self.conn.port
-        while True:
+        for _ in range(READ_BATCH):  # the rest at the loop's next turn (the fd stays readable)
             try:
                 if self.is_udp:
                     data, source = sock.recvfrom(65535)
@@ -420,7 +485,7 @@ class Transport:
                             if exc.errno == errno.ECONNREFUSED:  # udpout to nobody yet
                                 break
                             raise
-                        loop.call_soon_threadsafe(self._on_bytes, data, addr, self.clock())
+                        self._enqueue(data, addr, self.clock())
                 elif self.is_tcp:
                     ready, _, _ = select.select([conn.port], [], [], 0.1)
                     if not ready:
@@ -433,7 +498,7 @@ class Transport:
                         log.warning("%s: connection closed by the peer", self.url)
                         self._stop.wait(0.5)
                         continue
-                    loop.call_soon_threadsafe(self._on_bytes, data, self.url, self.clock())
+                    self._enqueue(data, self.url, self.clock())
                 else:
                     fd = getattr(conn, "fd", None)
                     if fd is not None:
@@ -446,7 +511,7 @@ class Transport:
                         continue
                     if isinstance(data, str):
                         data = data.encode("latin-1")
-                    loop.call_soon_threadsafe(self._on_bytes, bytes(data), self.url, self.clock())
+                    self._enqueue(bytes(data), self.url, self.clock())
             except RuntimeError:  # the loop is closed: we are shutting down
                 return
             except Exception:  # noqa: BLE001
@@ -502,7 +567,10 @@ class Transport:
             if sysid is not None:
                 src = self.link.source_of(sysid)
                 return [src] if src is not None else []
-            return list({s.source for s in self.link.systems.values()})
+            # to every system a driver flies (their pinned sources), else to every system
+            # heard; never to an impostor's address
+            claimed = [s.source for i, s in self.link.systems.items() if i in self.link.claimed]
+            return list(set(claimed or [s.source for s in self.link.systems.values()]))
         return [self.conn.destination_addr]
 
     def _write_loop(self) -> None:

@@ -114,7 +114,8 @@ class Vehicle:
         self._hb_changed = asyncio.Event()
         self._status_queues: list[asyncio.Queue] = []
         self._stream: AttitudeStream | None = None
-        transport.link.claim(sysid)
+        self.impostors: list[str] = []  # the DuplicateSystem messages of impostor sources, newest last
+        transport.pin(sysid)
         self._unsub = transport.subscribe(sysid, self._on_event)
 
     # ------------------------------------------------------------------ connect
@@ -228,11 +229,13 @@ class Vehicle:
             self.link_ok = True
             log.warning("system %d: link back after %.1f s", self.sysid, event.silence)
         elif isinstance(event, DuplicateSystem):
-            self.duplicate = event.message
-            if self._stream is not None:
-                self._stream._stop(event.message)
-            for queue in self._ack_queues.values():
-                queue.put_nowait(DuplicateSystemError(event.message))
+            # Another source claims our system id after we pinned it (we only exist once the
+            # vehicle is known): an impostor or a misconfigured twin. Counted and reported
+            # (the link state says it once per source); the stream, the commands and land go
+            # on to the pinned vehicle. Stopping here would let one spoofed packet take the
+            # drone from its pilot. (Ambiguity at connect time refuses in connect().)
+            self.impostors.append(event.message)
+            del self.impostors[:-10]
             return
         else:
             return
@@ -364,6 +367,12 @@ class Vehicle:
             raise DuplicateSystemError(self.duplicate)
         if not self.link_ok:
             raise LinkLostError(self.sysid, self.lost_silence, self.settings.link_loss_s)
+
+    @property
+    def link_counters(self) -> dict[str, Any]:
+        """The link's counters (:meth:`Transport.counters`): received, delivered, dropped by
+        reason (impostor source, foreign sysid, bad CRC, garbage, ...)."""
+        return self.transport.counters()
 
     def send_message(self, msg: Any) -> None:
         """Send any pymavlink message to this vehicle (for what the interface lacks)."""

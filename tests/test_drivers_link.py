@@ -54,8 +54,8 @@ def test_duplicate_system_id_from_a_second_source_is_refused_once_reported():
     link = LinkState(claimed=[1])
     link.receive_bytes(hb(), A, 0.0)
     evs = link.receive_bytes(hb(), B, 0.1)
-    assert len(evs) == 1 and isinstance(evs[0], DuplicateSystem)
-    assert evs[0].known_source == A and "two vehicles share one system id" in evs[0].message
+    assert len(evs) == 1 and isinstance(evs[0], DuplicateSystem) and evs[0].pinned
+    assert evs[0].known_source == A and "pinned at 127.0.0.1:" in evs[0].message
     assert link.receive_bytes(att(), B, 0.2) == []  # refused again, reported once
     assert link.stats.refused == 2
     assert isinstance(link.receive_bytes(att(), A, 0.3)[0], Message)

@@ -386,7 +386,10 @@ def test_two_vehicles_on_one_udpin_port_kept_apart_by_system_id():
     run(body())
 
 
-def test_duplicate_system_id_is_detected_and_refused():
+def test_duplicate_system_id_is_refused_at_connect_or_pinned_after():
+    """Two fakes share sysid 1 on one udpin port. Heard both before the vehicle is known:
+    nobody can tell which is the vehicle, connecting is refused. Known first: its address
+    is pinned, the twin is counted as an impostor and commands go on to the pinned one."""
     async def body():
         port = free_udp_port()
         out = (f"udp:127.0.0.1:{port}",)
@@ -398,10 +401,13 @@ def test_duplicate_system_id_is_detected_and_refused():
                 assert "two vehicles share one system id" in str(exc)
                 return
             try:
+                pinned = v.transport.link.source_of(1)
                 await asyncio.sleep(1.5)
-                with pytest.raises(DuplicateSystemError, match="system id 1 heard from 127.0.0.1:"):
-                    await v.arm()
-                assert v.transport.link.stats.refused > 0
+                await v.set_mode("GUIDED_NOGPS")  # answered by the pinned fake
+                assert v.transport.link.source_of(1) == pinned
+                assert v.transport.link.stats.refused > 0 and v.transport.link.stats.impostor_sources == 1
+                assert v.link_counters["dropped"]["impostor source"] > 0
+                assert v.impostors and "pinned at 127.0.0.1:" in v.impostors[0]
             finally:
                 await v.close()
     run(body())
