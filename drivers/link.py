@@ -202,8 +202,8 @@ class LinkStats:
     own: int = 0
     bad: int = 0
     by_type: dict[str, int] = field(default_factory=dict)
-    #: what was dropped, by reason (:data:`DROP_REASONS`): impostor source + foreign sysid
-    #: == refused + ignored; the rest sum to ``bad``
+    #: what was dropped, by reason (:data:`DROP_REASONS`): impostor source == refused,
+    #: foreign sysid == ignored + heartbeats of unclaimed systems; the rest sum to ``bad``
     dropped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(DROP_REASONS, 0))
     #: distinct second sources heard for a pinned system id
     impostor_sources: int = 0
@@ -368,6 +368,8 @@ class LinkState:
             system.last_heartbeat = t
         if is_hb:
             st.delivered += 1
+            if not claimed:  # reported (a driver may choose it) but nobody flies it: dropped
+                st.dropped["foreign sysid"] += 1
             events.append(Heartbeat(t, sysid, compid, source, msg.autopilot, msg.type, msg.base_mode,
                                     msg.custom_mode, msg.system_status, claimed))
             return events

@@ -114,7 +114,8 @@ class Vehicle:
         self._hb_changed = asyncio.Event()
         self._status_queues: list[asyncio.Queue] = []
         self._stream: AttitudeStream | None = None
-        self.impostors: list[str] = []  # the DuplicateSystem messages of impostor sources, newest last
+        self.impostors: list[str] = []  # the last 10 impostor sources' reports, newest last
+        self.impostor_count = 0  # impostor sources reported since connect
         transport.pin(sysid)
         self._unsub = transport.subscribe(sysid, self._on_event)
 
@@ -236,6 +237,7 @@ class Vehicle:
             # drone from its pilot. (Ambiguity at connect time refuses in connect().)
             self.impostors.append(event.message)
             del self.impostors[:-10]
+            self.impostor_count += 1
             return
         else:
             return

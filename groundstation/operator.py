@@ -265,6 +265,9 @@ def format_status(tel: Telemetry | None, drone: str = "") -> str:
         parts.append("REC")
     if tel.deadline_misses:
         parts.append(f"late ticks {tel.deadline_misses}")
+    mav = {k: v for k, v in (getattr(tel, "mavlink_dropped", None) or {}).items() if v}
+    if mav:
+        parts.append("MAVLink dropped " + ", ".join(f"{k} {v}" for k, v in sorted(mav.items())))
     return " | ".join(parts)
 
 

@@ -590,9 +590,30 @@ class DroneLoop:
             framing_error=err, in_frame=inside, screen=screen, target_screen=targets, shot=self.sentence,
             shot_progress=self.progress, safety=self.safety_label, deadline_misses=self.stats.deadline_misses,
             jitter_ms=lateness * 1000.0, camera=self.camera_name, recording=self.recording,
-            warnings=self.warnings)
+            warnings=self.warnings, mavlink_dropped=self._mavlink_dropped(t))
         self.telemetry = tel
         st.on_tick(self, tel, world, pose, setpoint, goal, command)
+
+    def _mavlink_dropped(self, t: float) -> dict[str, int]:
+        """The vehicle link's drops by reason, for the telemetry; into the flight log when
+        they changed (at most once a second, so a flood is a few lines, not one per
+        packet), with every new impostor source the link reported."""
+        counters = getattr(self.vehicle, "link_counters", None)
+        if not counters:
+            return {}
+        dropped = dict(counters["dropped"])
+        if not hasattr(self, "_mav_logged"):
+            self._mav_logged, self._mav_log_t, self._mav_impostors = {}, -math.inf, 0
+        count = getattr(self.vehicle, "impostor_count", 0)
+        new, self._mav_impostors = count - self._mav_impostors, count
+        if new > 0:
+            for message in self.vehicle.impostors[-new:]:
+                self.station.event(self.name, "warning", message)
+        if dropped != self._mav_logged and t - self._mav_log_t >= 1.0:
+            self._mav_logged, self._mav_log_t = dropped, t
+            self.station.event(self.name, "info", "MAVLink dropped: " + ", ".join(
+                f"{k} {v}" for k, v in sorted(dropped.items())) + f" ({counters['received']} received)")
+        return dropped
 
 
 def _euler_enu(q: tuple[float, float, float, float]) -> tuple[float, float, float]:

@@ -89,6 +89,9 @@ class Telemetry:
     camera: str = ""
     recording: bool = False
     warnings: Sequence[str] = ()
+    #: MAVLink dropped on the drone's link, by reason (impostor source, foreign sysid, bad
+    #: CRC, garbage, ...): nonzero means someone else is talking on the vehicle's port
+    mavlink_dropped: Mapping[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return _clean(asdict(self))

@@ -281,7 +281,8 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                             ("distance_to_setpoint", "to setpoint"), ("orientation", "yaw/pitch/roll"),
                             ("framing_error", "framing error"), ("in_frame", "in frame"), ("jitter_ms", "jitter"),
                             ("deadline_misses", "deadline misses"), ("shot", "shot"), ("link", "links"),
-                            ("camera", "camera"), ("recording", "recording")]
+                            ("camera", "camera"), ("recording", "recording"),
+                            ("mavlink_dropped", "MAVLink dropped")]
                     ui.html("<table class='gs-kv'>" + "".join(
                         f"<tr><td class='text-grey-8'>{label}</td><td id='gs-m-{key}'>-</td></tr>"
                         for key, label in rows) + "</table>")

@@ -139,6 +139,7 @@ window.gs = window.gs || {};
       shot: m.shot ? m.shot + (m.shot_progress === null || m.shot_progress === undefined ? "" : " (" + (100 * m.shot_progress).toFixed(0) + " %)") : "-",
       link: (m.link_ok ? "link ok" : "NO LINK") + ", " + (m.mocap_ok ? "mocap ok" : "NO MOCAP"),
       camera: fmt(m.camera), recording: fmt(m.recording),
+      mavlink_dropped: Object.entries(m.mavlink_dropped || {}).filter(([, n]) => n).map(([k, n]) => k + " " + n).join(", ") || "none",
     };
     for (const [k, v] of Object.entries(show)) {
       const el = document.getElementById("gs-m-" + k);

@@ -187,6 +187,7 @@ def monitor_values(tel: Telemetry | None) -> dict[str, Any]:
         "camera": tel.camera,
         "recording": tel.recording,
         "warnings": list(tel.warnings),
+        "mavlink_dropped": dict(tel.mavlink_dropped),
     }
 
 
