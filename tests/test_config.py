@@ -72,12 +72,15 @@ def test_defaults_ship_inside_the_wheel(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     assert "groundstation/defaults/framing.toml" in names
     assert "groundstation/psl/psl.lark" in names
-    # Every package of the tree is in the wheel (pyproject lists them one by one).
-    for top in ("groundstation", "drivers", "mocap", "fakes"):
+    # Every package of the tree is in the wheel (pyproject lists them one by one), the
+    # checkout's drivers/, mocap/, fakes/ under the project's namespace.
+    for top, inside in (("groundstation", "groundstation"), ("drivers", "groundstation/drivers"),
+                        ("mocap", "groundstation/mocap"), ("fakes", "groundstation/fakes")):
         for init in (ROOT / top).rglob("__init__.py"):
             if "__pycache__" in init.parts:
                 continue
-            assert str(init.relative_to(ROOT)) in names, f"{init.relative_to(ROOT)} missing: add it to pyproject"
+            want = f"{inside}/{init.relative_to(ROOT / top)}"
+            assert want in names, f"{init.relative_to(ROOT)} missing as {want}: add it to pyproject"
     for toml in (ROOT / "config").glob("*.toml"):
         assert f"groundstation/defaults/{toml.name}" in names
     code = ("from groundstation.config import load_config, defaults_dir; import groundstation; "

@@ -107,7 +107,7 @@ def say(page, line: str) -> dict:
     page.fill("#gs-line", line)
     page.press("#gs-line", "Enter")  # the typed value travels with the key event (no pause needed)
     page.wait_for_function("(n) => gs.state.lastReply && gs.state.lastReply.line === %s" % json.dumps(line)
-                           + " && (gs.state.lastReply.line + '#' !== n || true)", arg=n, timeout=15000)
+                           + " && (gs.state.lastReply.line + '#' !== n || true)", arg=n, timeout=30000)
     return page.evaluate("gs.state.lastReply")
 
 

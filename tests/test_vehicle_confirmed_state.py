@@ -38,6 +38,9 @@ class ScriptedTransport:
     def subscribe(self, sysid, callback):
         return lambda: None
 
+    def pin(self, sysid) -> None:  # the vehicle pins its system's source (drivers/transport.py)
+        self.link.claim(sysid)
+
     def send(self, msg, sysid=None) -> None:
         self.sent.append(msg)
         if msg.get_type() == "COMMAND_LONG":
