@@ -44,7 +44,12 @@ class NatNetServer:
                  data_port: int = 0, multicast_group: str | None = None, *, drop_probability: float = 0.0,
                  seed: int = 0, ids: Mapping[str, int] | None = None, client_timeout_s: float = 10.0,
                  app_name: str = "Motive (groundstation fake)", exposure_latency_s: float = 0.004,
-                 multicast_ttl: int = 1, time_scale: float = 1.0):
+                 multicast_ttl: int = 1, time_scale: float = 1.0, reuse_port: bool = False,
+                 keep_sent: bool = False):
+        """``reuse_port``: bind the command socket with SO_REUSEPORT, so that a test's second
+        socket can send from this very address and port (a forger the source check cannot
+        tell apart). ``keep_sent``: keep every frame datagram sent in :attr:`sent` (bytes),
+        so a test can compare a recording with exactly what left the server."""
         self.version = nn.check_version(version)
         self.rate_hz = float(rate_hz)
         self.host, self._command_port, self._data_port = host, command_port, data_port
@@ -69,6 +74,8 @@ class NatNetServer:
         self._task: asyncio.Task | None = None
         self._t0 = 0.0
         self.time_scale = float(time_scale)  # scene seconds per wall second (sim --speed)
+        self.reuse_port = reuse_port
+        self.sent: list[bytes] | None = [] if keep_sent else None
 
     # -- controls -----------------------------------------------------------------
     def occlude(self, name: str, occluded: bool = True) -> None:
@@ -158,7 +165,8 @@ class NatNetServer:
     async def start(self) -> None:
         loop = asyncio.get_running_loop()
         self._cmd, _ = await loop.create_datagram_endpoint(lambda: _Proto(self), local_addr=(self.host,
-                                                           self._command_port), family=socket.AF_INET)
+                                                           self._command_port), family=socket.AF_INET,
+                                                           reuse_port=self.reuse_port or None)
         self._command_port = self._cmd.get_extra_info("sockname")[1]
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
         if self.multicast_group is not None:
@@ -208,12 +216,24 @@ class NatNetServer:
         if self._cmd is not None and self.multicast_group is None:  # Motive streams one way or the other
             for addr in self.clients:
                 self._cmd.sendto(data, addr)
+            if self.sent is not None and self.clients:
+                self.sent.append(data)
         if self.multicast_group is not None and self._data_sock is not None:
             try:
                 self._data_sock.sendto(data, (self.multicast_group, self._data_port))
             except (BlockingIOError, OSError):
                 pass
         self.sent_frames += 1
+
+    async def pause(self) -> None:
+        """Stop streaming frames (the command socket still answers)."""
+        if self._task is not None:
+            self._task.cancel()
+            try:
+                await self._task
+            except asyncio.CancelledError:
+                pass
+            self._task = None
 
     async def stop(self) -> None:
         if self._task is not None:

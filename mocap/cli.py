@@ -24,8 +24,9 @@ class SourceError(ValueError):
 
 
 @contextlib.asynccontextmanager
-async def open_source(url: str, config_dir: str | None = None, speed: float = 1.0):
-    """An async iterator of PoseFrame for ``url`` (see the module docstring)."""
+async def open_source(url: str, config_dir: str | None = None, speed: float = 1.0, clients: list | None = None):
+    """An async iterator of PoseFrame for ``url`` (see the module docstring). A NatNet
+    client is appended to ``clients`` (when given) so its counters can be read."""
     if url.startswith("natnet://"):
         from groundstation.mocap.natnet import DEFAULT_COMMAND_PORT, NatNetClient, load_natnet_config
 
@@ -38,8 +39,12 @@ async def open_source(url: str, config_dir: str | None = None, speed: float = 1.
             raise SourceError(f"--from {url!r}: port {port!r} is not a number") from None
         import dataclasses
 
+        from groundstation.config import load_config
+
         cfg = dataclasses.replace(load_natnet_config(config_dir), server=host, command_port=command_port)
-        async with NatNetClient.from_config(cfg) as client:
+        async with NatNetClient.from_config(cfg, arena_size=load_config(config_dir).arena.size) as client:
+            if clients is not None:
+                clients.append(client)
             yield client.frames()
     elif url == "zenoh":
         from groundstation.mocap.zenoh import PoseSubscriber, load_zenoh_config, open_session
@@ -80,9 +85,13 @@ async def _limited(frames: AsyncIterator[PoseFrame], seconds: float | None) -> A
 async def _record(args) -> int:
     from groundstation.mocap.recording import record
 
-    async with open_source(args.source, args.config, args.speed) as frames:
+    clients: list = []
+    async with open_source(args.source, args.config, args.speed, clients) as frames:
         n = await record(_limited(frames, args.seconds), args.output)
+        counters = clients[0].counters if clients else None
     print(f"recorded {n} frames to {args.output}")
+    if counters is not None:  # what the NatNet edge let through and why it dropped the rest
+        print("natnet: " + " ".join(f"{k}={v}" for k, v in counters.as_dict().items()), flush=True)
     return 0
 
 

@@ -888,6 +888,8 @@ class NatNetConfig:
     keepalive_s: float = 1.0
     timeout_s: float = 2.0
     bodies: Mapping[str, int] = field(default_factory=dict)
+    arena_margin: float = 1.0  # m a position may lie outside arena.toml's arena (mocap/natnet_guard.py)
+    restart_after_s: float = 2.0  # s of silence after which a frame that goes back is a server restart
 
 
 def load_mocap_raw(user_dir: str | Path | None = None) -> dict:
@@ -940,7 +942,7 @@ def load_natnet_config(user_dir: str | Path | None = None) -> NatNetConfig:
     return NatNetConfig(str(t.get("server", "127.0.0.1")), str(t.get("local", "127.0.0.1")),
                         port("command_port", DEFAULT_COMMAND_PORT), port("data_port", DEFAULT_DATA_PORT),
                         bool(t.get("multicast", False)), group, version, pos("keepalive_s", 1.0),
-                        pos("timeout_s", 2.0), dict(bodies))
+                        pos("timeout_s", 2.0), dict(bodies), pos("arena_margin", 1.0), pos("restart_after_s", 2.0))
 
 
 # --- the asyncio client -----------------------------------------------------------------
@@ -951,7 +953,7 @@ class _Proto(asyncio.DatagramProtocol):
         self.sink = sink
 
     def datagram_received(self, data: bytes, addr) -> None:
-        self.sink(data, monotonic())
+        self.sink(data, addr, monotonic())
 
     def error_received(self, exc: Exception) -> None:  # ICMP port unreachable and the like
         log.debug("natnet socket error: %s", exc)
@@ -970,24 +972,33 @@ class NatNetClient:
     ``keepalive_s``. Multicast: the data socket joins the group (from config, else from
     SERVERINFO) on ``local`` and binds the data port. ``names`` (config: name -> id)
     overrides the model definitions.
+
+    Every datagram goes through a :class:`~groundstation.mocap.natnet_guard.NatNetGate`
+    (``limits``: arena bounds, quaternion tolerance, restart silence): only the server's
+    frames with sane values, in order, reach :meth:`frames`; the rest are counted by
+    reason in :attr:`counters`. Frames that arrive before the model definition are held
+    (up to ``queue_size``) and checked once it is known.
     """
 
     def __init__(self, server: str = "127.0.0.1", command_port: int = DEFAULT_COMMAND_PORT, *,
                  local: str = "127.0.0.1", data_port: int | None = None, multicast: bool = False,
                  multicast_group: str | None = None, version: Version = (4, 1),
                  names: Mapping[str, int] | None = None, keepalive_s: float = 1.0, timeout_s: float = 2.0,
-                 queue_size: int = 256):
+                 queue_size: int = 256, limits=None, rcvbuf: int = 4 << 20):
+        from groundstation.mocap.natnet_guard import NatNetGate
         self.server, self.command_port, self.local = server, command_port, local
         self.data_port, self.multicast, self.multicast_group = data_port, multicast, multicast_group
         self.requested_version = check_version(version)
         self.config_names = dict(names or {})
         self.keepalive_s, self.timeout_s = keepalive_s, timeout_s
         self.parser = NatNetParser(self.requested_version)
+        self.gate = NatNetGate(self.parser, limits)
+        self.rcvbuf = rcvbuf  # bytes: a burst of stray datagrams is absorbed, not dropped unseen
+        self._pending: list[tuple[FrameOfData, float]] = []
         self.server_info: ServerInfo | None = None
         self.model: ModelDef | None = None
         self.names: dict[int, str] = {}
         self.warnings: list[str] = []
-        self.overflow = 0
         self._control: asyncio.Queue = asyncio.Queue()
         self._frames: asyncio.Queue = asyncio.Queue(maxsize=queue_size)
         self._cmd: asyncio.DatagramTransport | None = None
@@ -996,10 +1007,15 @@ class NatNetClient:
         self._checked_names = False
 
     @classmethod
-    def from_config(cls, cfg: NatNetConfig, **over) -> "NatNetClient":
+    def from_config(cls, cfg: NatNetConfig, arena_size: Sequence[float] | None = None, **over) -> "NatNetClient":
+        """A client as mocap.toml says; ``arena_size`` (arena.toml, m) bounds positions
+        with ``cfg.arena_margin``; None: no position bound."""
+        from groundstation.mocap.natnet_guard import EdgeLimits
+        limits = (EdgeLimits.from_arena(arena_size, cfg.arena_margin, restart_after_s=cfg.restart_after_s)
+                  if arena_size is not None else EdgeLimits(restart_after_s=cfg.restart_after_s))
         kw = dict(local=cfg.local, data_port=cfg.data_port, multicast=cfg.multicast,
                   multicast_group=cfg.multicast_group, version=cfg.version, names=cfg.bodies,
-                  keepalive_s=cfg.keepalive_s, timeout_s=cfg.timeout_s)
+                  keepalive_s=cfg.keepalive_s, timeout_s=cfg.timeout_s, limits=limits)
         kw.update(over)
         return cls(cfg.server, cfg.command_port, **kw)
 
@@ -1008,24 +1024,43 @@ class NatNetClient:
         return self.parser.stats
 
     @property
+    def counters(self):
+        """A :class:`~groundstation.mocap.natnet_guard.NatNetCounters` snapshot (immutable)."""
+        return self.gate.counters
+
+    @property
+    def overflow(self) -> int:
+        """Accepted frames dropped because nobody read them (the oldest go first)."""
+        return self.gate.counters.overflow
+
+    @property
     def version(self) -> Version:
         return self.parser.version
 
     # -- receive ----------------------------------------------------------------
-    def _on_packet(self, data: bytes, t: float) -> None:
-        msg = self.parser.feed(data)
+    def _on_packet(self, data: bytes, addr, t: float) -> None:
+        msg = self.gate.feed(data, addr, t)
         if msg is None:
             return
         if isinstance(msg, FrameOfData):
-            if self._frames.full():
-                self._frames.get_nowait()
-                self.overflow += 1
-            self._frames.put_nowait((msg, t))
+            if self.gate.declared is None:  # no model definition yet: hold it unchecked
+                if len(self._pending) >= self._frames.maxsize:
+                    self.gate.count("overflow")
+                else:
+                    self._pending.append((msg, t))
+                return
+            self._queue(msg, t)
         elif isinstance(msg, ModelDef):
             self._apply_model(msg)
             self._control.put_nowait(msg)
         else:
             self._control.put_nowait(msg)
+
+    def _queue(self, frame: FrameOfData, t: float) -> None:
+        if self._frames.full():
+            self._frames.get_nowait()
+            self.gate.count("overflow")
+        self._frames.put_nowait((frame, t))
 
     def _apply_model(self, model: ModelDef) -> None:
         self.model = model
@@ -1034,6 +1069,11 @@ class NatNetClient:
             names = {k: v for k, v in names.items() if v != name}
             names[rid] = name
         self.names = names
+        self.gate.declare(names)
+        pending, self._pending = self._pending, []
+        for frame, t in pending:
+            if self.gate.check_frame(frame, t):
+                self._queue(frame, t)
 
     async def _expect(self, kind, timeout: float):
         deadline = asyncio.get_running_loop().time() + timeout
@@ -1066,8 +1106,13 @@ class NatNetClient:
     async def connect(self) -> ServerInfo:
         """Handshake; raises :class:`NatNetTimeout` or :class:`NatNetVersionError`."""
         loop = asyncio.get_running_loop()
+        # the server's address, resolved once: datagrams from anywhere else are not Motive's
+        server_ip = (await loop.getaddrinfo(self.server, self.command_port, family=socket.AF_INET,
+                                            type=socket.SOCK_DGRAM))[0][4][0]
+        self.gate.set_peer(server_ip, self.command_port)
         self._cmd, _ = await loop.create_datagram_endpoint(lambda: _Proto(self._on_packet),
                                                            local_addr=(self.local, 0), family=socket.AF_INET)
+        self._grow_rcvbuf(self._cmd.get_extra_info("socket"))
         want = self.requested_version
         info = await self._ask(Connect((want[0], want[1], 0, 0)), ServerInfo)
         self.server_info = info
@@ -1083,12 +1128,24 @@ class NatNetClient:
             if reply.value == 0 or (isinstance(reply.value, str) and not reply.value.lower().startswith("fail")):
                 self.parser.set_version(want)
         if self.multicast:
+            # multicast frames leave Motive's data socket (any port), from its address
+            self.gate.set_peer(server_ip, None)
             await self._open_multicast(info)
         else:
             self._tasks.append(asyncio.create_task(self._keepalive()))
+        self.gate.expect_model = True
         model = await self._ask(RequestModelDef(), ModelDef)
-        self._apply_model(model)
+        self.gate.handshake = False  # from now on only frames and requested model definitions
+        if self.model is not model:
+            self._apply_model(model)
         return info
+
+    def _grow_rcvbuf(self, sock) -> None:
+        if sock is not None and self.rcvbuf:
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.rcvbuf)
+            except OSError as exc:  # capped by net.core.rmem_max; the default still works
+                log.debug("SO_RCVBUF %d: %s", self.rcvbuf, exc)
 
     async def _open_multicast(self, info: ServerInfo) -> None:
         group = self.multicast_group or info.multicast_group
@@ -1099,6 +1156,7 @@ class NatNetClient:
         sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
                         socket.inet_aton(group) + socket.inet_aton(self.local))
         sock.setblocking(False)
+        self._grow_rcvbuf(sock)
         loop = asyncio.get_running_loop()
         self._data, _ = await loop.create_datagram_endpoint(lambda: _Proto(self._on_packet), sock=sock)
 
@@ -1128,6 +1186,7 @@ class NatNetClient:
             if not self._checked_names:
                 self._check_names(frame)
             if frame.models_changed and self._cmd is not None:
+                self.gate.expect_model = True
                 self._send(RequestModelDef())
             yield frame_to_poses(frame, self.names, t, freq)
 
