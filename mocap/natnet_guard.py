@@ -128,7 +128,9 @@ class FrameOrder:
 
     Frame numbers are int32 on the wire and compared modulo 2**32 (serial-number
     arithmetic, RFC 1982): 2**31 - 1 -> -2**31 is a step forward, anything more than 2**31
-    back is back. Timestamps (s) must grow strictly (both 0: a server that does not stamp,
+    back is back; more than ``max_jump`` (2**24: 39 h at 120 Hz) ahead is not this
+    stream's next frame either (a flipped high bit) and counts as stale. Timestamps (s)
+    must grow strictly (both 0: a server that does not stamp,
     not checked). A server restart starts both again near 0: a frame that goes back is
     accepted as a restart only when no frame was accepted for ``restart_after_s`` seconds
     (receive time); during a live stream it is a replay. Trade-off, documented in the
@@ -136,8 +138,9 @@ class FrameOrder:
     or not; the source check is the defence there.
     """
 
-    def __init__(self, restart_after_s: float = 2.0):
+    def __init__(self, restart_after_s: float = 2.0, max_jump: int = 1 << 24):
         self.restart_after_s = float(restart_after_s)
+        self.max_jump = int(max_jump)
         self.number: int | None = None
         self.stamp = 0.0
         self.t = 0.0
@@ -147,7 +150,7 @@ class FrameOrder:
         """None (and the state moves on) for a frame in order, else "duplicate" or "stale"."""
         if self.number is not None:
             d = (number - self.number) & 0xFFFFFFFF
-            back = d == 0 or d >= 0x80000000 or (not stamp > self.stamp and (stamp or self.stamp))
+            back = d == 0 or d > self.max_jump or (not stamp > self.stamp and (stamp or self.stamp))
             if back:
                 if t - self.t < self.restart_after_s:
                     return "duplicate" if d == 0 and stamp == self.stamp else "stale"
