@@ -268,6 +268,9 @@ def format_status(tel: Telemetry | None, drone: str = "") -> str:
     mav = {k: v for k, v in (getattr(tel, "mavlink_dropped", None) or {}).items() if v}
     if mav:
         parts.append("MAVLink dropped " + ", ".join(f"{k} {v}" for k, v in sorted(mav.items())))
+    nat = {k: v for k, v in (getattr(tel, "natnet_rejected", None) or {}).items() if v}
+    if nat:
+        parts.append("NatNet rejected " + ", ".join(f"{k} {v}" for k, v in sorted(nat.items())))
     return " | ".join(parts)
 
 

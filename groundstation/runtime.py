@@ -590,7 +590,8 @@ class DroneLoop:
             framing_error=err, in_frame=inside, screen=screen, target_screen=targets, shot=self.sentence,
             shot_progress=self.progress, safety=self.safety_label, deadline_misses=self.stats.deadline_misses,
             jitter_ms=lateness * 1000.0, camera=self.camera_name, recording=self.recording,
-            warnings=self.warnings, mavlink_dropped=self._mavlink_dropped(t))
+            warnings=self.warnings, mavlink_dropped=self._mavlink_dropped(t),
+            natnet_rejected=getattr(st, "natnet_rejected", dict)())
         self.telemetry = tel
         st.on_tick(self, tel, world, pose, setpoint, goal, command)
 
@@ -659,6 +660,7 @@ class Runtime:
         self.flightlog = FlightLog(log_path, meta or {}, t=clock.now()) if log_path else None
         self.tasks: list[asyncio.Task] = []
         self.mocap_frames = 0
+        self.natnet: Any = None  # the NatNet client run_mocap reads (its counters: status, UI, flight log)
         self.vehicle_pose: set[str] = set()  # drones whose pose comes from their autopilot
         self._stopping = False
         self._zenoh: Any = None
@@ -821,8 +823,9 @@ class Runtime:
         if cmd.name == "status" and tel is not None:
             pos = "?" if tel.position is None else "({:.2f}, {:.2f}, {:.2f})".format(*tel.position)
             fe = "-" if tel.framing_error is None else f"{tel.framing_error:.3f}"
+            natnet = f"; natnet: {self.natnet.counters.summary()}" if self.natnet is not None else ""
             return (f"{tel.drone}: {tel.mode} {'armed' if tel.armed else 'disarmed'} at {pos}, "
-                    f"framing error {fe}, safety {tel.safety}, shot {tel.shot or '-'}")
+                    f"framing error {fe}, safety {tel.safety}, shot {tel.shot or '-'}{natnet}")
         return cmd.name
 
     # -- safety -------------------------------------------------------------------
@@ -908,10 +911,14 @@ class Runtime:
     async def run_mocap(self, url: str) -> None:
         """Read ``natnet://HOST[:PORT]``, ``zenoh`` or ``replay:FILE`` into the tracker."""
         if url.startswith("natnet://"):
-            from groundstation.mocap.natnet import NatNetClient
+            from groundstation.mocap.natnet import NatNetClient, load_natnet_config
             host, _, port = url[len("natnet://"):].partition(":")
             offset = ClockOffset(reset_s=1.0, window_s=10.0)
-            async with NatNetClient(host or "127.0.0.1", int(port) if port else 1510, timeout_s=5.0) as client:
+            cfg = replace(load_natnet_config(self.config_dir), server=host or "127.0.0.1",
+                          command_port=int(port) if port else 1510, timeout_s=5.0)
+            async with NatNetClient.from_config(cfg, arena_size=self.config.arena.size) as client:
+                self.natnet = client
+                self.tasks.append(asyncio.get_running_loop().create_task(self._log_natnet(client)))
                 async for frame in client.frames():
                     # Motive's own frame time, mapped onto ours: the exposure spacing without
                     # this process's receive jitter (a velocity from jittered stamps is noise)
@@ -939,6 +946,25 @@ class Runtime:
                 self.feed(PoseFrame(t, {n: replace(p, t=t) for n, p in frame.bodies.items()}))
         else:
             raise ConfigError(f"--mocap {url!r}: expected natnet://HOST[:PORT], zenoh or replay:FILE")
+
+    def natnet_rejected(self) -> dict[str, int]:
+        """The NatNet edge's non-zero rejection counters by reason ({} without a NatNet source)."""
+        if self.natnet is None:
+            return {}
+        from groundstation.mocap.natnet_guard import REASONS
+        k = self.natnet.counters
+        return {r: getattr(k, r) for r in REASONS if getattr(k, r)}
+
+    async def _log_natnet(self, client: Any, period_s: float = 1.0) -> None:
+        """The NatNet edge's counters in the flight log, every ``period_s`` s when they changed
+        (a flood of stray datagrams shows even when no frame gets through)."""
+        last = None
+        while True:
+            await asyncio.sleep(period_s)
+            k = client.counters
+            if k != last and self.flightlog is not None:
+                self.flightlog.append({"kind": "natnet", "t": self.clock.now(), **k.as_dict()})
+            last = k
 
     def zenoh_session(self) -> Any:
         """The process's one zenoh session (mocap.toml [zenoh]), opened on first use."""

@@ -92,6 +92,9 @@ class Telemetry:
     #: MAVLink dropped on the drone's link, by reason (impostor source, foreign sysid, bad
     #: CRC, garbage, ...): nonzero means someone else is talking on the vehicle's port
     mavlink_dropped: Mapping[str, int] = field(default_factory=dict)
+    #: NatNet datagrams the mocap edge rejected, by reason (foreign source, unparsable,
+    #: stale, off arena, ...; mocap/natnet_guard.py): nonzero means stray or hostile traffic
+    natnet_rejected: Mapping[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return _clean(asdict(self))

@@ -219,3 +219,41 @@ def test_every_hostile_kind_is_rejected_by_the_gate_for_its_reason():
             assert len(moved) == 1, (kind, moved)
             if hostile.EXPECTED[kind] != "any":
                 assert moved == [hostile.EXPECTED[kind]], (kind, moved)
+
+
+# --- where the counters show: status line, UI monitor, flight log --------------------------
+
+
+def test_counters_in_status_monitor_and_flight_log(tmp_path):
+    from types import SimpleNamespace
+
+    from groundstation.flightlog import FlightLog, iter_records
+    from groundstation.operator import format_status
+    from groundstation.runtime import Runtime
+    from groundstation.telemetry import Telemetry
+    from groundstation.ui.view import monitor_values
+
+    tel = Telemetry(t=1.0, drone="d1", natnet_rejected={"foreign_source": 3, "stale": 2})
+    assert "NatNet rejected foreign_source 3, stale 2" in format_status(tel)
+    assert "NatNet" not in format_status(Telemetry(t=1.0, drone="d1"))
+    assert monitor_values(tel)["natnet_rejected"] == {"foreign_source": 3, "stale": 2}
+
+    g = NatNetGate(nn.NatNetParser((4, 1)), LIMITS)
+    g.set_peer("127.0.0.1", 1510)
+    client = SimpleNamespace(counters=g.counters)
+    log = FlightLog(tmp_path / "f.jsonl")
+    station = SimpleNamespace(flightlog=log, clock=SimpleNamespace(now=lambda: 2.0), natnet=client)
+    assert Runtime.natnet_rejected(station) == {}
+
+    async def go():
+        task = asyncio.create_task(Runtime._log_natnet(station, client, period_s=0.01))
+        await asyncio.sleep(0.05)  # unchanged: logged once
+        g.feed(b"x", ("10.0.0.1", 9), 0.0)
+        client.counters = g.counters
+        await asyncio.sleep(0.05)
+        task.cancel()
+    asyncio.run(go())
+    log.close()
+    recs = [r for r in iter_records(tmp_path / "f.jsonl") if r["kind"] == "natnet"]
+    assert [r["foreign_source"] for r in recs] == [0, 1]
+    assert Runtime.natnet_rejected(station) == {"foreign_source": 1}

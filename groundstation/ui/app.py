@@ -282,7 +282,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                             ("framing_error", "framing error"), ("in_frame", "in frame"), ("jitter_ms", "jitter"),
                             ("deadline_misses", "deadline misses"), ("shot", "shot"), ("link", "links"),
                             ("camera", "camera"), ("recording", "recording"),
-                            ("mavlink_dropped", "MAVLink dropped")]
+                            ("mavlink_dropped", "MAVLink dropped"), ("natnet_rejected", "NatNet rejected")]
                     ui.html("<table class='gs-kv'>" + "".join(
                         f"<tr><td class='text-grey-8'>{label}</td><td id='gs-m-{key}'>-</td></tr>"
                         for key, label in rows) + "</table>")

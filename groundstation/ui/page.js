@@ -140,6 +140,7 @@ window.gs = window.gs || {};
       link: (m.link_ok ? "link ok" : "NO LINK") + ", " + (m.mocap_ok ? "mocap ok" : "NO MOCAP"),
       camera: fmt(m.camera), recording: fmt(m.recording),
       mavlink_dropped: Object.entries(m.mavlink_dropped || {}).filter(([, n]) => n).map(([k, n]) => k + " " + n).join(", ") || "none",
+      natnet_rejected: Object.entries(m.natnet_rejected || {}).filter(([, n]) => n).map(([k, n]) => k + " " + n).join(", ") || "none",
     };
     for (const [k, v] of Object.entries(show)) {
       const el = document.getElementById("gs-m-" + k);

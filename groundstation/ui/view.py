@@ -188,6 +188,7 @@ def monitor_values(tel: Telemetry | None) -> dict[str, Any]:
         "recording": tel.recording,
         "warnings": list(tel.warnings),
         "mavlink_dropped": dict(tel.mavlink_dropped),
+        "natnet_rejected": dict(tel.natnet_rejected),
     }
 
 
