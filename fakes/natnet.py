@@ -236,13 +236,7 @@ class NatNetServer:
             self._task = None
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            try:
-                await self._task
-            except asyncio.CancelledError:
-                pass
-            self._task = None
+        await self.pause()
         if self._cmd is not None:
             self._cmd.close()
             self._cmd = None
