@@ -51,12 +51,20 @@ class ResponseMap:
     time constant; ``dt`` (s) the sample period; ``min_excitation`` ((m/s^2)^2) the smaller
     eigenvalue of the mean u u' below which M is not trusted; ``min_det`` the |det M| below
     which the full map says nothing of the plant's sense (a healthy one has det ~ k^2 ~ 1,
-    a mirrored one ~ -1; near zero is a lag or one weak axis)."""
+    a mirrored one ~ -1; near zero is a lag or one weak axis); ``persist`` (s) how long the
+    evidence must hold before :meth:`fault` says so; ``min_gain``, ``max_rotation`` and
+    ``max_reversal`` (rad) what counts as evidence (:meth:`_evidence`)."""
 
     def __init__(self, dt: float, delay: float, window: float = 1.0, min_excitation: float = 0.25,
-                 min_det: float = 0.25) -> None:
+                 min_det: float = 0.25, persist: float = 0.1, min_gain: float = 0.6,
+                 max_rotation: float = math.radians(60.0), max_reversal: float = math.radians(120.0)) -> None:
         self.dt = dt
         self.min_det = min_det  # |det M| below this is no evidence of a mirror or a turn
+        self.persist_ticks = max(1, int(round(persist / dt)))
+        self.min_gain, self.max_rotation, self.max_reversal = min_gain, max_rotation, max_reversal
+        self._fault_ticks = 0
+        self._latched: str | None = None
+        self._correction: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 1.0)
         self.lag = max(0, int(round(delay / dt)))
         self.forget = math.exp(-dt / window)
         self.min_excitation = min_excitation
@@ -83,6 +91,11 @@ class ResponseMap:
         au[0], au[1] = f * au[0] + ax * ux, f * au[1] + ax * uy
         au[2], au[3] = f * au[2] + ay * ux, f * au[3] + ay * uy
         self._aa = f * self._aa + ax * ax + ay * ay
+        if self._latched is None:
+            evidence = self._evidence()
+            self._fault_ticks = self._fault_ticks + 1 if evidence is not None else 0
+            if evidence is not None and self._fault_ticks >= self.persist_ticks:
+                self._latched, self._correction = evidence, self._correction_now()
 
     def fit(self) -> ResponseFit | None:
         """The present fit, or None before any sample."""
@@ -135,31 +148,45 @@ class ResponseMap:
     def inverse(self, wanted: tuple[float, float]) -> tuple[float, float]:
         """The command (m/s^2, world) that gives the ``wanted`` acceleration on this plant.
         Only the direction is corrected, and only once the plant is at fault (:meth:`fault`:
-        mirrored or turned): through the trusted map's inverse scaled to unit gain, or with
-        only one direction excited, the component along it reversed when the plant reverses
-        it. A healthy plant gets ``wanted`` itself: the model's gain is the model's business,
-        and a brake amplified by a lagging fit would ring."""
-        if self.fault() is None:
+        mirrored or turned), by the correction taken when it was found: the trusted map's
+        inverse scaled to unit gain, or with only one direction excited, that direction
+        reversed. A healthy plant gets ``wanted`` itself: the model's gain is the model's
+        business, and a brake amplified by a lagging fit would ring."""
+        if self._latched is None:
             return wanted
+        a, b, c, d = self._correction
+        return (a * wanted[0] + b * wanted[1], c * wanted[0] + d * wanted[1])
+
+    def _correction_now(self) -> tuple[float, float, float, float]:
+        """The 2x2 correction (row-major) :meth:`inverse` applies, from the present evidence."""
         fit = self.trusted()
         if fit is not None and abs(fit.det) >= 0.05:
             a, b, c, d = fit.m
             det = fit.det
-            scale = math.sqrt(abs(det))
-            return (scale * (d * wanted[0] - b * wanted[1]) / det, scale * (-c * wanted[0] + a * wanted[1]) / det)
+            k = math.sqrt(abs(det)) / det
+            return (k * d, -k * b, -k * c, k * a)
         one = self.directional()
         if one is None:
-            return wanted
-        d, r = one
-        gain = r[0] * d[0] + r[1] * d[1]
-        if gain >= 0.0:
-            return wanted
-        along = wanted[0] * d[0] + wanted[1] * d[1]
-        return (wanted[0] - 2.0 * along * d[0], wanted[1] - 2.0 * along * d[1])
+            return (1.0, 0.0, 0.0, 1.0)
+        (dx, dy), r = one
+        if r[0] * dx + r[1] * dy >= 0.0:
+            return (1.0, 0.0, 0.0, 1.0)
+        # reflect the component along d: I - 2 d d'
+        return (1.0 - 2.0 * dx * dx, -2.0 * dx * dy, -2.0 * dx * dy, 1.0 - 2.0 * dy * dy)
 
-    def fault(self, max_rotation: float = math.radians(60.0)) -> str | None:
-        """Why the plant does not answer as the model says (a mirror, or an acceleration
-        turned more than ``max_rotation`` rad from the one asked), or None."""
+    def fault(self) -> str | None:
+        """Why the plant does not answer as the model says, once that has held for
+        ``persist`` s of updates (a lag the pairing does not match can fake one for a tick
+        or two), or None. Latched: a plant found wrong in flight stays wrong (the runtime
+        starts a fresh map at each take-off), and so does the correction :meth:`inverse`
+        took from the evidence then, whatever the braking does to the fit afterwards."""
+        return self._latched
+
+    def _evidence(self) -> str | None:
+        """This tick's evidence of a wrong plant (see :meth:`fault`): the trusted map
+        mirrored or turned more than ``max_rotation``; or, with one direction excited, the
+        drone accelerating against it (more than ``max_reversal`` off) at a gain of at
+        least ``min_gain`` (a healthy plant answers at ~k ~ 1; a weak answer is a lag)."""
         fit = self.trusted()
         if fit is None:
             one = self.directional()
@@ -167,10 +194,11 @@ class ResponseMap:
                 return None
             d, r = one
             turned = math.atan2(d[0] * r[1] - d[1] * r[0], d[0] * r[0] + d[1] * r[1])
-            if math.hypot(*r) > 0.3 and abs(turned) > max_rotation:
+            if math.hypot(*r) >= self.min_gain and abs(turned) > self.max_reversal:
                 return (f"the drone accelerates {math.degrees(turned):.0f} deg from where it is asked "
                         f"(gain {math.hypot(*r):.2f} along the commanded direction)")
             return None
+        max_rotation = self.max_rotation
         if abs(fit.det) < self.min_det:
             return None  # near singular: a lag or a weak axis, not a turned or mirrored plant
         if fit.det < 0.0:
