@@ -208,6 +208,8 @@ class DroneLoop:
         #: what the estimator is given of the drone's pose (latency, noise, loss tests):
         #: (t s, pose or None) -> pose or None; the supervisor still sees the real mocap
         self.pose_filter: Callable[[float, Pose | None], Pose | None] | None = None
+        #: since when (station s) our setpoints fly the drone (take-off, a resumed stream)
+        self.in_control_since: float | None = None
         self.estimator: StateEstimator | None = None
         self.stream: Any = None
         self.phase = "ground"  # ground | flying | landing
@@ -280,6 +282,7 @@ class DroneLoop:
         self.estimator = StateEstimator(self.control_config, self.drone_pose(st.world(st.clock.now())) or pose)
         self.last_command = self.last_setpoint = None
         self.phase = "flying"
+        self.in_control_since = st.clock.now()
         return f"taking off to {height:.2f} m"
 
     async def _arm(self) -> None:
@@ -462,6 +465,7 @@ class DroneLoop:
             if self.vehicle.dialect.name == "px4":
                 # PX4's hold was AUTO.LOITER: back to OFFBOARD once setpoints flow again
                 await self.vehicle.set_mode("OFFBOARD")
+            self.in_control_since = st.clock.now()
             st.event(self.name, "warning", f"setpoint stream resumed after: {fault}")
         except Exception as exc:  # noqa: BLE001
             st.event(self.name, "error", f"could not resume the setpoint stream: {exc}: landing")
@@ -848,10 +852,20 @@ class Runtime:
             autopilot=getattr(getattr(d.vehicle, "dialect", None), "name", ""),
             autopilot_params={k: v[0] for k, v in getattr(d.vehicle, "params", {}).items()},
             position=raw.position if raw is not None else None,
-            velocity=world.velocities.get(d.cfg.body), actors=actors,
+            # the braking and divergence rules act through our setpoints: not while the
+            # autopilot flies its own hold (a stopped stream, PX4 in AUTO.LOITER) nor in
+            # the first second after our stream took over again (its hold's motion is not
+            # ours to judge, and a brake it would ignore cannot "fail to slow" the drone)
+            velocity=world.velocities.get(d.cfg.body) if self._in_control(d, t) else None, actors=actors,
             actor_velocities={n: world.velocities[n] for n in actors if n in world.velocities},
             setpoint=sp.position if sp is not None else None, course=sp.course if sp is not None else None,
             response_fault=d.response.fault() if d.phase == "flying" else None)
+
+    @staticmethod
+    def _in_control(d: DroneLoop, t: float, settle: float = 1.0) -> bool:
+        """Our setpoint stream has been flying ``d`` for at least ``settle`` s (station)."""
+        return (d.stream_fault is None and not d._restarting and d.in_control_since is not None
+                and t - d.in_control_since >= settle)
 
     def supervise(self, d: DroneLoop, t: float, world: WorldState, pose: Pose | None, status: Any) -> str:
         """The supervisor's decision for this tick: "fly" | "hold" | "brake" | "land" |
