@@ -189,9 +189,9 @@ def brake_attitude(velocity: Vec, heading: float, cfg: "SafetyConfig", g: float 
         n = math.hypot(ax, ay)
         if n > cfg.brake_accel * 1.5:  # the inverse of a weak map asks for too much
             ax, ay = ax * cfg.brake_accel * 1.5 / n, ay * cfg.brake_accel * 1.5 / n
-    c, s_ = math.cos(heading), math.sin(heading)
-    fwd, left = c * ax + s_ * ay, -s_ * ax + c * ay
-    return math.atan(-left / g), math.atan(-fwd / g)
+    from groundstation.control.feedback import attitude_from_world_accel  # the one world -> tilt conversion
+    roll, pitch, _ = attitude_from_world_accel((ax, ay), heading, g, math.radians(89.0))  # already limited above
+    return roll, pitch
 
 
 def _wrap(angle: float) -> float:
