@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from groundstation.framing.camera import Camera, Mount
+from groundstation.framing.camera import GIMBAL_AXES, Camera, Mount
 from groundstation.types import Profile, ScreenX, ScreenY, ShotSize, VerticalAngle
 
 FILES = ("framing.toml", "camera.toml", "arena.toml")
@@ -201,6 +201,21 @@ def _framing(raw: Mapping) -> FramingConfig:
     )
 
 
+def _axes(value: Any, where: str) -> tuple[str, ...]:
+    """A gimbal's ``axes`` list: known names, no repeats, with "pitch" among them."""
+    allowed = ", ".join(repr(a) for a in GIMBAL_AXES)
+    if not isinstance(value, list) or not all(isinstance(a, str) for a in value):
+        raise ConfigError(f"{where}: must be a list of axis names ({allowed}), got {value!r}")
+    for a in value:
+        if a not in GIMBAL_AXES:
+            raise ConfigError(f"{where}: unknown axis {a!r} (known: {allowed})")
+    if len(set(value)) != len(value):
+        raise ConfigError(f"{where}: an axis is listed twice: {value!r}")
+    if "pitch" not in value:
+        raise ConfigError(f"{where}: a gimbal needs \"pitch\" (use mount = \"fixed\" for none), got {value!r}")
+    return tuple(value)
+
+
 def camera_from_table(table: Mapping, where: str) -> Camera:
     """A :class:`Camera` from one ``[cameras.NAME]`` table (degrees in, radians out)."""
     hfov = _number(_get(table, "hfov_deg", where), f"{where}.hfov_deg", positive=True)
@@ -209,13 +224,27 @@ def camera_from_table(table: Mapping, where: str) -> Camera:
     aspect = _number(_get(table, "aspect", where), f"{where}.aspect", positive=True)
     kind = _get(table, "mount", where)
     if kind == "fixed":
+        for key in ("axes", "roll_limit_deg", "yaw_limit_deg"):
+            if key in table and table[key] != []:
+                raise ConfigError(f"{where}.{key}: a fixed mount has no gimbal axes (use mount = \"gimbal\")")
         mount = Mount("fixed", pitch=math.radians(_number(_get(table, "pitch_deg", where), f"{where}.pitch_deg")))
     elif kind == "gimbal":
         lo = _number(_get(table, "pitch_min_deg", where), f"{where}.pitch_min_deg")
         hi = _number(_get(table, "pitch_max_deg", where), f"{where}.pitch_max_deg")
         if lo > hi:
             raise ConfigError(f"{where}: pitch_min_deg {lo} is above pitch_max_deg {hi}")
-        mount = Mount("gimbal", pitch=0.0, pitch_min=math.radians(lo), pitch_max=math.radians(hi))
+        axes = _axes(table.get("axes", ["roll", "pitch"]), f"{where}.axes")
+        limits = {}
+        for key, field_name in (("roll_limit_deg", "roll_limit"), ("yaw_limit_deg", "yaw_limit")):
+            if key in table:
+                value = _number(table[key], f"{where}.{key}")
+                if value < 0.0:
+                    raise ConfigError(f"{where}.{key}: must not be negative, got {value}")
+                limits[field_name] = math.radians(value)
+        if "yaw_limit" in limits and limits["yaw_limit"] > 0.0 and "yaw" not in axes:
+            raise ConfigError(f"{where}.yaw_limit_deg: needs \"yaw\" in axes, got axes = {list(axes)!r}")
+        mount = Mount("gimbal", pitch=0.0, pitch_min=math.radians(lo), pitch_max=math.radians(hi), axes=axes,
+                      **limits)
     else:
         raise ConfigError(f"{where}.mount: must be 'fixed' or 'gimbal', got {kind!r}")
     return Camera(math.radians(hfov), aspect, mount)

@@ -144,7 +144,9 @@ class Reply:
 
 @dataclass(frozen=True)
 class CameraView:
-    """What a drone's camera sees with: pose (m, and yaw/pitch rad), lens and mount."""
+    """What a drone's camera sees with: position (m), orientation (yaw, pitch, roll rad, as
+    :class:`groundstation.framing.camera.Orientation`: the camera as mounted, so ``roll``
+    is the image's real roll, which the UI's frustum and preview draw), lens and mount."""
 
     drone: str
     position: Vec3

@@ -78,7 +78,7 @@ def test_actors_outside_the_shot_are_reported_too():
     (["place", "MS on A", "--actor", "A=0,0,1,90", "--actor", "A=1,0,1,90"],
      "error: --actor 'A=1,0,1,90': actor 'A' is given twice"),
     (["place", "MS on A", "--actor", "A=0,0,1,90", "--camera", "zoom"],
-     "error: camera.toml: no camera 'zoom' (known: fixed, gimbal)"),
+     "error: camera.toml: no camera 'zoom' (known: fixed, gimbal, gimbal3)"),
     (["place", "MS on A and B", "--actor", "A=0,0,1.6,0", "--actor", "B=0,0,1.6,0"],
      "error: subjects 'A' and 'B' are at the same point"),
 ])
