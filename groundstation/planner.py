@@ -76,6 +76,21 @@ class PlannerConfig:
     clearance_margin: float = 0.55
     frame_margin: float = 0.05
     path_samples: int = 16
+    #: subjects seen outside the frame but in front of the camera, within ``start_reach``
+    #: (screen units), are panned in over ``pan_in_s`` (s, eased) from where they are seen
+    #: to the edge of the frame, at a yaw rate an autopilot can fly, instead of one yaw
+    #: step the camera cannot follow (0: the step)
+    start_reach: float = 3.0
+    pan_in_s: float = 1.0
+    #: how a camera operator follows a subject's heading for a profile angle (front,
+    #: 34left, ...): low-passed over ``profile_tau`` (s) and turning at most
+    #: ``profile_rate_deg`` (deg/s), so a walking actor's corner does not swing the camera
+    #: round them faster than the drone can fly (:func:`follow_heading`)
+    profile_rate_deg: float = 60.0
+    profile_tau: float = 0.4
+    #: the actors are planned where they will be this far ahead (s) of the tick: the mocap's
+    #: age and the control period are added to it by the runtime (latency compensation)
+    lead_s: float = 0.0
 
 
 def _check_tables(raw: Mapping) -> None:
@@ -104,13 +119,56 @@ def planner_config_from_table(table: Mapping) -> PlannerConfig:
             kwargs[key] = value
         else:
             kwargs[key] = number(value, f"{where}.{key}",
-                                 positive=key in ("default_speed", "max_goal_speed"))
+                                 positive=key in ("default_speed", "max_goal_speed", "profile_rate_deg"))
             if kwargs[key] < 0:
                 raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
     cfg = PlannerConfig(**kwargs)
     if not cfg.frame_margin < 1.0:
         raise ConfigError(f"{where}.frame_margin: must be below 1 (screen units), got {cfg.frame_margin}")
     return cfg
+
+
+@dataclass(frozen=True)
+class FollowedHeading:
+    """A subject's heading as the camera follows it (rad) at time ``t`` (s)."""
+
+    t: float
+    heading: float
+
+
+def follow_heading(prev: FollowedHeading | None, t: float, heading: float, cfg: PlannerConfig) -> FollowedHeading:
+    """The next followed heading: the subject's ``heading`` (rad) low-passed over
+    ``cfg.profile_tau`` and rate-limited to ``cfg.profile_rate_deg``, the short way round.
+    None (a new subject) starts on the heading itself."""
+    if prev is None or t <= prev.t:
+        return FollowedHeading(t, heading) if prev is None else prev
+    dt = t - prev.t
+    err = vec.wrap(heading - prev.heading)
+    step = err * min(1.0, dt / cfg.profile_tau) if cfg.profile_tau > 0.0 else err
+    limit = math.radians(cfg.profile_rate_deg) * dt
+    step = max(-limit, min(limit, step))
+    return FollowedHeading(t, vec.wrap(prev.heading + step))
+
+
+def as_planned(world: WorldState, headings: Mapping[str, float], lead: float) -> WorldState:
+    """The world the planner frames: the named bodies facing their followed ``headings``
+    (rad) and every body moved ``lead`` (s) ahead along the tracker's velocity (the loop's
+    latency: mocap age, control period), so the camera aims where the actors are when the
+    command acts, not where they were seen."""
+    bodies = dict(world.bodies)
+    heads = dict(world.headings)
+    for name, pose in world.bodies.items():
+        v = world.velocities.get(name)
+        ahead = lead + max(0.0, world.t - pose.t)
+        p = pose.position
+        if v is not None and ahead > 0.0 and name not in world.stale:
+            p = (p[0] + v[0] * ahead, p[1] + v[1] * ahead, p[2] + v[2] * ahead)
+        if name in headings:
+            bodies[name] = Pose.from_heading(pose.t, p, headings[name])
+            heads[name] = headings[name]
+        elif p is not pose.position:
+            bodies[name] = Pose(pose.t, p, pose.orientation)
+    return replace(world, bodies=bodies, headings=heads)
 
 
 def load_planner_config(user_dir: str | Path | None = None) -> PlannerConfig:
@@ -259,11 +317,14 @@ def camera_orientation(drone: Pose, camera: Camera, camera_pitch: float | None =
 
 
 def recover(spec: ShotSpec, poses: Mapping[str, Pose], position: Vec, orientation: Orientation,
-            camera: Camera, frame_margin: float = 0.05) -> tuple[FramingPoint, list[str]]:
+            camera: Camera, frame_margin: float = 0.05, reach: float = 0.0) -> tuple[FramingPoint, list[str]]:
     """The framing point a camera at ``position`` with ``orientation`` realises for ``spec``'s
     subjects (the inverse of the framing core, the start of every transition).
 
-    A subject outside the frame starts from the nearest point ``frame_margin`` inside it;
+    With ``reach`` (screen units, > 1) subjects all in front of the camera and within it
+    are taken where they are seen, outside the frame too (the start of the pan-in:
+    :class:`Transition` ``pan_from``). Otherwise a subject outside the frame starts from
+    the nearest point ``frame_margin`` inside it;
     one behind the camera (or two seen in the wrong left/right order) from the shot's own
     screen position: the camera turns to it at once. Each substitution is a warning.
     """
@@ -278,7 +339,9 @@ def recover(spec: ShotSpec, poses: Mapping[str, Pose], position: Vec, orientatio
         return all(d > 0.0 and abs(x) <= edge and abs(y) <= edge for x, y, d in views)
 
     views = seen(orientation)
-    if not framed(views):
+    if reach > edge and all(d > 0.0 and abs(x) <= reach and abs(y) <= reach for x, y, d in views):
+        edge = reach  # outside the frame but in front: as seen (the pan-in's start)
+    elif not framed(views):
         # The camera turns at once (a pan, no move) to frame the subjects as the shot does.
         turned = _aim(camera, position, names, tuple(s.screen for s in spec.subjects), poses)
         if framed(seen(turned)):
@@ -630,6 +693,9 @@ class Transition:
     actors: tuple[str, ...]
     turn: int = 0
     warnings: tuple[str, ...] = ()
+    #: the framing the camera really had when subjects were outside the frame: the start
+    #: pans from it to ``start`` over ``PlannerConfig.pan_in_s``
+    pan_from: FramingPoint | None = None
 
     def progress(self, t: float) -> float:
         """Clamped (t - t0) / (tf - t0): 0 before the start, 1 from tf on."""
@@ -696,7 +762,10 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
         keep = arena.actor_radius + cfg.clearance_margin + 0.05
         placement, point = _orbit_tick(tr.start, end, pf, w, tr.turn, poses, camera, arena, keep)
     else:
-        point = blend(tr.start, pf, w, tr.turn)
+        start = tr.start
+        if tr.pan_from is not None and t < tr.t0 + cfg.pan_in_s:
+            start = blend(tr.pan_from, tr.start, ease(tr.ease, max(0.0, (t - tr.t0) / cfg.pan_in_s)))
+        point = blend(start, pf, w, tr.turn)
         placement = realize(point, tr.spec, poses, camera, hint)
         warnings = list(placement.warnings)
     placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, hint)
@@ -727,6 +796,12 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
     poses = _poses(spec, world)
     orientation = camera_orientation(drone, camera, camera_pitch)
     start, warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin)
+    pan_from = None
+    if warnings and cfg.start_reach > 1.0 and cfg.pan_in_s > 0.0 and start.manifold != "orbit":
+        seen, seen_warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin,
+                                      cfg.start_reach)
+        if seen.manifold == start.manifold and not any("behind" in w or "order" in w for w in seen_warnings):
+            pan_from = seen
     final = place(spec, poses, camera)
     names = tuple(actors) if actors is not None else tuple(s.name for s in spec.subjects)
     draft = Transition(spec, mode, t0, t0 + 1.0, start, drone.position, orientation, final.position,
@@ -762,7 +837,7 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
                         f"{fastest / duration:.2f} m/s, above the {cfg.max_goal_speed:.2f} m/s allowed; "
                         f"it takes {slow:.1f} s instead")
         duration = slow
-    return replace(draft, tf=t0 + duration, length=length, warnings=tuple(warnings))
+    return replace(draft, tf=t0 + duration, length=length, warnings=tuple(warnings), pan_from=pan_from)
 
 
 def goal_at(tr: Transition, world: WorldState, t: float, camera: Camera, cfg: PlannerConfig,

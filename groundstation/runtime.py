@@ -36,7 +36,8 @@ from groundstation.control.estimator import StateEstimator
 from groundstation.control.models import ControlConfig, load_control_config
 from groundstation.director import DirectorError, direct
 from groundstation.flightlog import FlightLog, encode_command, encode_goal, encode_pose, encode_setpoint, tlog_path
-from groundstation.framing.camera import Camera, Orientation, in_frame, project
+from groundstation.framing.camera import (Camera, Orientation, camera_pose, exact_two_target_orientation, in_frame,
+                                         project, rollfree_aim)
 from groundstation.framing.placement import PlacementError, eye_point
 from groundstation.psl import PSLError, parse
 from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
@@ -124,22 +125,6 @@ def load_station_config(user_dir: str | Path | None = None) -> StationConfig:
 # --------------------------------------------------------------------------- pure helpers
 
 
-def camera_pose(pose: Pose, camera: Camera, pitch: float | None = None) -> tuple[Vec3, Orientation]:
-    """Where a drone's camera is and looks, as mounted. A fixed camera tilts with the
-    body: the mount's pitch about the body's left axis, then the drone's full attitude
-    (roll and pitch included, so a drone leaning into a move frames what the camera really
-    sees). A gimbal levels the image: the body's heading, the gimbal's ``pitch``, no roll."""
-    p = camera.mount.clamp_pitch(0.0 if pitch is None else pitch)
-    if not camera.mount.is_fixed:
-        return pose.position, Orientation(pose.heading, p, 0.0)
-    q = pose.orientation
-    cp, sp = math.cos(p), math.sin(p)
-    forward = frames.q_rotate(q, (cp, 0.0, sp))  # body FLU: x forward, y left, z up
-    up = frames.q_rotate(q, (-sp, 0.0, cp))
-    right = frames.q_rotate(q, (0.0, -1.0, 0.0))
-    return pose.position, Orientation.from_basis(right, forward, up)
-
-
 def framing_of(camera: Camera, position: Vec3, orientation: Orientation, subjects: Mapping[str, Pose],
                targets: Mapping[str, tuple[float, float]]) -> tuple[float | None, bool | None, dict]:
     """RMS screen error (normalized units) of the subjects from their targets through the
@@ -159,6 +144,30 @@ def framing_of(camera: Camera, position: Vec3, orientation: Orientation, subject
         # off the image the distance saturates: 2 (a frame's width) per axis at most
         err2 += min(2.0, abs(sx - tx)) ** 2 + min(2.0, abs(sy - ty)) ** 2
     return math.sqrt(err2 / len(targets)), inside, screen
+
+
+def aim_error(camera: Camera, position: Vec3, orientation: Orientation, subjects: Mapping[str, Pose],
+              targets: Mapping[str, tuple[float, float]]) -> float | None:
+    """The angle (deg) between the camera's optical axis and the look-at that puts the
+    shot's subjects on their ``targets`` from ``position`` (one subject: the roll-free aim
+    through its target; two or more: the two-target orientation of the first two), any
+    pitch allowed: what the aim misses, whatever the cause (yaw lag, a body tilt the fixed
+    mount passes on, a pitch the mount cannot take)."""
+    names = [n for n in targets if n in subjects]
+    if not names or len(names) != len(targets):
+        return None
+    points = [eye_point(subjects[n]) for n in names]
+    if len(names) == 1:
+        aimed = rollfree_aim(camera, position, points[0], targets[names[0]])
+        if aimed is None:
+            return None
+        want = Orientation(aimed[0], aimed[1]).basis()[1]
+    else:
+        want = exact_two_target_orientation(camera, position, points[0], points[1],
+                                            targets[names[0]], targets[names[1]]).basis()[1]
+    have = orientation.basis()[1]
+    dot = sum(a * b for a, b in zip(want, have))
+    return math.degrees(math.acos(max(-1.0, min(1.0, dot))))
 
 
 def hover_setpoint(t: float, position: Vec3, course: float) -> NavSetpoint:
@@ -231,6 +240,7 @@ class DroneLoop:
         self.telemetry: Telemetry | None = None
         self.stream_fault: str | None = None
         self.hint: Any = None
+        self.followed: dict[str, Any] = {}  # subject -> planner.FollowedHeading
         self.failure: str | None = None
         self._restarting = False
         self._landing = False
@@ -367,7 +377,8 @@ class DroneLoop:
         if missing:
             raise RuntimeError(f"no fresh mocap of {', '.join(missing)}")
         from groundstation.planner import plan_transition
-        tr = plan_transition(spec, world, pose, self.camera, t, st.planner_config, st.config.arena,
+        tr = plan_transition(spec, self._planned(t, world, spec), pose, self.camera, t, st.planner_config,
+                             st.config.arena,
                              mode=st.interpolation, actors=st.actor_names(world),
                              camera_pitch=self.last_goal.camera_pitch if self.last_goal is not None else None)
         self.spec, self.transition, self.sentence = spec, tr, sentence
@@ -551,7 +562,8 @@ class DroneLoop:
             return replace(sp, t=t), (0.0, 0.0, 0.0), None
         from groundstation.navigator import initial_state, navigate
         from groundstation.planner import goal_at
-        out = goal_at(self.transition, world, t, self.camera, st.planner_config, st.config.arena, hint=self.hint)
+        out = goal_at(self.transition, self._planned(t, world, self.transition.spec), t, self.camera,
+                      st.planner_config, st.config.arena, hint=self.hint)
         self.hint = getattr(out, "placement", None)
         self.progress = out.progress
         if out.warnings:
@@ -564,10 +576,24 @@ class DroneLoop:
         self.nav_state = nav.state
         return nav.setpoint, nav.accel, out.goal
 
+    def _planned(self, t: float, world: WorldState, spec: ShotSpec) -> WorldState:
+        """The world the planner frames (planner.as_planned): the shot's subjects facing
+        the heading the camera follows (rate-limited, planner.toml profile_rate_deg), every
+        actor predicted over the mocap's age, the control period and ``lead_s``."""
+        from groundstation.planner import as_planned, follow_heading
+        cfg = self.station.planner_config
+        heads = {}
+        for s in spec.subjects:
+            pose = world.bodies.get(s.name)
+            if pose is not None:
+                self.followed[s.name] = follow_heading(self.followed.get(s.name), t, pose.heading, cfg)
+                heads[s.name] = self.followed[s.name].heading
+        return as_planned(world, heads, cfg.lead_s + self.control_config.dt)
+
     def _publish(self, t: float, world: WorldState, pose: Pose | None, status: Any, setpoint: NavSetpoint | None,
                  goal: Any, command: AttitudeCommand | None) -> None:
         st = self.station
-        err, inside, screen, targets = None, None, {}, {}
+        err, inside, screen, targets, aim_err, plan_err = None, None, {}, {}, None, None
         goal_now = goal if goal is not None else self.last_goal
         if self.spec is not None and pose is not None:
             # where the shot wants each subject now: the transition's blend, else the shot
@@ -579,6 +605,10 @@ class DroneLoop:
             position, orientation = camera_pose(pose, self.camera,
                                                 goal_now.camera_pitch if goal_now is not None else None)
             err, inside, screen = framing_of(self.camera, position, orientation, world.bodies, targets)
+            aim_err = aim_error(self.camera, position, orientation, world.bodies, targets)
+            if goal_now is not None:
+                plan_err = framing_of(self.camera, goal_now.position, Orientation(goal_now.yaw, goal_now.camera_pitch),
+                                      world.bodies, targets)[0]
         sp = self.last_setpoint
         dist = math.dist(pose.position, sp.position) if (pose is not None and sp is not None) else None
         yaw = pitch = roll = None
@@ -591,7 +621,7 @@ class DroneLoop:
             position=pose.position if pose else None, velocity=world.velocities.get(self.cfg.body),
             yaw=yaw, pitch=pitch, roll=roll, setpoint=sp.position if sp else None,
             goal=goal.position if goal is not None else None, distance_to_setpoint=dist,
-            framing_error=err, in_frame=inside, screen=screen, target_screen=targets, shot=self.sentence,
+            framing_error=err, in_frame=inside, aim_error_deg=aim_err, plan_framing_error=plan_err, screen=screen, target_screen=targets, shot=self.sentence,
             shot_progress=self.progress, safety=self.safety_label, deadline_misses=self.stats.deadline_misses,
             jitter_ms=lateness * 1000.0, camera=self.camera_name, recording=self.recording,
             warnings=self.warnings, mavlink_dropped=self._mavlink_dropped(t),
@@ -706,7 +736,7 @@ class Runtime:
                 continue
             pitch = d.last_goal.camera_pitch if d.last_goal is not None else None
             position, o = camera_pose(pose, d.camera, pitch)
-            cams.append(CameraView(d.name, position, o.yaw, o.pitch, 0.0, d.camera.hfov, d.camera.aspect,
+            cams.append(CameraView(d.name, position, o.yaw, o.pitch, o.roll, d.camera.hfov, d.camera.aspect,
                                    "fixed" if d.camera.mount.is_fixed else "gimbal"))
             path = getattr(d.transition, "path_preview", None)
             if callable(path):
@@ -900,7 +930,9 @@ class Runtime:
                 "kind": "tick", "t": tel.t, "drone": d.name, "phase": d.phase, "pose": encode_pose(pose),
                 "actors": actors, "setpoint": encode_setpoint(setpoint), "goal": encode_goal(goal),
                 "command": encode_command(command), "framing_error": tel.framing_error, "in_frame": tel.in_frame,
-                "screen": {k: list(v) for k, v in tel.screen.items()}, "safety": tel.safety, "mode": tel.mode,
+                "aim_error_deg": tel.aim_error_deg, "plan_framing_error": tel.plan_framing_error,
+                "screen": {k: list(v) for k, v in tel.screen.items()},
+                "target_screen": {k: list(v) for k, v in tel.target_screen.items()}, "safety": tel.safety, "mode": tel.mode,
                 "armed": tel.armed, "battery": tel.battery, "shot": tel.shot, "progress": tel.shot_progress,
                 "lateness": d.stats.lateness[-1] if d.stats.lateness else 0.0})
         for fn in self.listeners:

@@ -59,6 +59,9 @@ class Collector:
     ticks_with_shot: int = 0
     ticks_in_frame: int = 0
     framing_errors: list = field(default_factory=list)
+    steady_errors: list = field(default_factory=list)  # after the transition ended
+    aim_errors: list = field(default_factory=list)  # deg
+    plan_errors: list = field(default_factory=list)
     tracking_errors: list = field(default_factory=list)
     min_actor_distance: float = math.inf
     left_arena: bool = False
@@ -91,6 +94,12 @@ class Collector:
             self.ticks_in_frame += bool(tel.in_frame)
             if tel.framing_error is not None:
                 self.framing_errors.append(tel.framing_error)
+                if tel.shot_progress is None or tel.shot_progress >= 1.0:
+                    self.steady_errors.append(tel.framing_error)
+            if tel.aim_error_deg is not None:
+                self.aim_errors.append(tel.aim_error_deg)
+            if tel.plan_framing_error is not None:
+                self.plan_errors.append(tel.plan_framing_error)
 
 
 def _rms(xs: Sequence[float]) -> float | None:
@@ -116,6 +125,11 @@ def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
         "in_frame_ratio": (c.ticks_in_frame / c.ticks_with_shot) if c.ticks_with_shot else None,
         "framing_error_rms": _rms(c.framing_errors),
         "framing_error_max": max(c.framing_errors) if c.framing_errors else None,
+        # the shot held once its transition ended, and the camera's aim from where the drone is
+        "framing_error_rms_steady": _rms(c.steady_errors),
+        "aim_error_deg_rms": _rms(c.aim_errors),
+        # what the planner's own goals reach (walls, reach): the floor under framing_error_rms
+        "plan_framing_error_rms": _rms(c.plan_errors),
         "min_actor_distance_m": None if math.isinf(c.min_actor_distance) else c.min_actor_distance,
         "left_arena": c.left_arena,
         "tracking_error_rms_m": _rms(c.tracking_errors),
@@ -399,7 +413,9 @@ def format_summary(s: dict) -> str:
         return "-" if v is None else format(v, fmt)
     lines = [f"scenario {s.get('scenario', '?')}: {s['duration_s']:.1f} s at speed {s['speed']:g}",
              f"  in frame {f(s['in_frame_ratio'], '.1%')} of the shot's ticks; framing error rms "
-             f"{f(s['framing_error_rms'], '.3f')} max {f(s['framing_error_max'], '.3f')} (screen units)",
+             f"{f(s['framing_error_rms'], '.3f')} max {f(s['framing_error_max'], '.3f')} (screen units), "
+             f"{f(s.get('framing_error_rms_steady'), '.3f')} once each transition ended; aim error rms "
+             f"{f(s.get('aim_error_deg_rms'), '.2f')} deg; the plan's own framing rms {f(s.get('plan_framing_error_rms'), '.3f')}",
              f"  closest to an actor {f(s['min_actor_distance_m'], '.2f')} m (safety radius "
              f"{s['safety_radius_m']:.2f} m); left the arena: {'YES' if s['left_arena'] else 'no'}",
              f"  tracking error rms {f(s['tracking_error_rms_m'], '.3f')} m; top speed {s['max_speed_mps']:.2f} m/s",

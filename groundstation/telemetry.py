@@ -59,7 +59,11 @@ class Telemetry:
     are on the drone's real image to where the shot wants them; ``in_frame`` every
     subject inside the image; ``shot_progress`` 0..1 through the current transition
     (1 = holding the shot); ``safety`` the supervisor's state ("ok", "hold", "landing",
-    "link-lost", ...); ``jitter_ms`` the last tick's lateness.
+    "link-lost", ...); ``jitter_ms`` the last tick's lateness. ``aim_error_deg`` (deg) the
+    angle between where the camera looks, as mounted, and the look-at that would put the
+    subjects on their targets from the drone's real position; ``plan_framing_error``
+    (screen units) the framing the planner's goal itself reaches (a goal the arena's walls
+    clamped cannot reach the composition: the part of the error no controller can remove).
     """
 
     t: float
@@ -79,6 +83,8 @@ class Telemetry:
     distance_to_setpoint: float | None = None
     framing_error: float | None = None
     in_frame: bool | None = None
+    aim_error_deg: float | None = None
+    plan_framing_error: float | None = None
     screen: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     target_screen: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     shot: str = ""

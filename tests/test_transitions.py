@@ -9,8 +9,12 @@ import math
 import pytest
 
 from groundstation.config import load_config
+from groundstation.planner import load_planner_config
 from groundstation.safety import geofence_bounds
 from kinematic import rehearse, summary
+
+#: a shot that starts with its subjects outside the frame pans them in over this (s)
+PAN_IN = load_planner_config().pan_in_s
 
 CFG = load_config()
 LO, HI = geofence_bounds(CFG.arena)
@@ -34,7 +38,12 @@ def run(name, mode, camera="fixed"):
 def test_framing_space_keeps_every_actor_in_frame(name, camera):
     ticks = run(name, "framing", camera)
     s = summary(ticks)
-    assert s["in_frame"] == 1.0, [k.t for k in ticks[1:] if not k.in_frame][:5]
+    # the first shot starts from wherever take-off left the camera: its subjects may be
+    # outside the frame, and the transition pans them in over PAN_IN seconds (no yaw step)
+    start = min(k.t for k in ticks if k.shot == 0)
+    late = [k.t for k in ticks[1:] if not k.in_frame and not (k.shot == 0 and k.t < start + PAN_IN)]
+    assert not late, late[:5]
+    assert s["in_frame"] >= 0.99
     assert s["error_max"] <= BOUND[name]
     assert s["clearance_min"] >= CFG.arena.actor_radius
     assert s["speed_max"] <= 1.0 + 1e-9 and s["accel_max"] <= 1.5 + 1e-6
