@@ -4,7 +4,8 @@ An :class:`ActorScript` walks its waypoints at ``speed`` (m/s), pausing ``pauses
 at waypoint i, optionally looping; it faces where it walks (or a fixed heading), turning
 at most ``turn_rate`` rad/s, and at the end turns to ``final_heading``. ``actor_pose(script,
 t)`` gives the eye point (``eye_height`` m above the floor) in world ENU at time t (s).
-Scenarios (``config/scenarios.toml``) are read with :func:`load_scenarios`.
+Scenarios (``config/scenarios.toml``) are read with :func:`load_scenarios`; their paths are
+waypoints, a :func:`rounded_rectangle`, and/or a :func:`circle` walked after them.
 """
 
 from __future__ import annotations
@@ -165,6 +166,25 @@ def rounded_rectangle(center: Vec2, size: Vec2, radius: float, per_corner: int =
     return pts
 
 
+def circle(center: Vec2, radius: float, start_deg: float = 0.0, laps: float = 1.0, per_deg: float = 5.0,
+           clockwise: bool = False) -> list[Vec2]:
+    """Waypoints of ``laps`` turns (m) around ``center`` at ``radius``, from the bearing
+    ``start_deg`` (deg CCW from +x), counter-clockwise unless ``clockwise``, a vertex every
+    ``per_deg`` degrees or a little less (the last one lands on the end bearing); a whole
+    number of laps ends where it started."""
+    if radius <= 0 or laps <= 0 or per_deg <= 0:
+        raise ValueError("radius, laps and per_deg must be positive")
+    cx, cy = center
+    sweep = 360.0 * laps
+    n = max(1, math.ceil(sweep / per_deg - 1e-9))
+    sign = -1.0 if clockwise else 1.0
+    pts = []
+    for k in range(n + 1):
+        a = math.radians(start_deg + sign * sweep * k / n)
+        pts.append((cx + radius * math.cos(a), cy + radius * math.sin(a)))
+    return pts
+
+
 # --- scenarios --------------------------------------------------------------------
 
 
@@ -200,7 +220,7 @@ _num = number  # one home for config number checks: groundstation.config
 
 
 def _actor(name: str, t: Mapping, where: str) -> tuple[ActorScript, str | None]:
-    known = {"waypoints", "rounded_rectangle", "speed", "pause_s", "pauses", "loop", "heading_deg",
+    known = {"waypoints", "rounded_rectangle", "circle", "speed", "pause_s", "pauses", "loop", "heading_deg",
              "final_heading_deg", "face", "turn_rate_deg", "eye_height", "start_delay"}
     for key in t:
         if key not in known:
@@ -225,8 +245,34 @@ def _actor(name: str, t: Mapping, where: str) -> tuple[ActorScript, str | None]:
             raise ConfigError(f"{where}.waypoints: must be a list of [x, y] in metres") from None
         if not pts:
             raise ConfigError(f"{where}.waypoints: needs at least one point")
+    elif "circle" not in t:
+        raise ConfigError(f"{where}: needs waypoints, rounded_rectangle or circle")
     else:
-        raise ConfigError(f"{where}: needs waypoints or rounded_rectangle")
+        pts = []
+    if "circle" in t:  # appended after the waypoints (or the rounded rectangle): walk there, then round
+        c = t["circle"]
+        w = f"{where}.circle"
+        if not isinstance(c, Mapping):
+            raise ConfigError(f"{w}: expected {{ center = [x, y], radius = r, ... }}")
+        unknown = set(c) - {"center", "radius", "start_deg", "laps", "per_deg", "clockwise"}
+        if unknown:
+            raise ConfigError(f"{w}: unknown key {sorted(unknown)[0]!r} "
+                              "(known: center, radius, start_deg, laps, per_deg, clockwise)")
+        if "radius" not in c:
+            raise ConfigError(f"{w}: missing key 'radius'")
+        center = c.get("center", [0.0, 0.0])
+        if not isinstance(center, list) or len(center) != 2:
+            raise ConfigError(f"{w}.center: expected [x, y] in metres, got {center!r}")
+        clockwise = c.get("clockwise", False)
+        if not isinstance(clockwise, bool):
+            raise ConfigError(f"{w}.clockwise: expected true or false, got {clockwise!r}")
+        ring = circle((_num(center[0], f"{w}.center[0]"), _num(center[1], f"{w}.center[1]")),
+                      _num(c["radius"], f"{w}.radius", True), _num(c.get("start_deg", 0.0), f"{w}.start_deg"),
+                      _num(c.get("laps", 1.0), f"{w}.laps", True),
+                      _num(c.get("per_deg", 5.0), f"{w}.per_deg", True), clockwise)
+        if pts and math.hypot(ring[0][0] - pts[-1][0], ring[0][1] - pts[-1][1]) < 1e-9:
+            ring = ring[1:]  # the walk already ends on the circle's first point
+        pts = pts + ring
     if "pauses" in t:
         pauses = [_num(p, f"{where}.pauses") for p in t["pauses"]]
     deg = lambda k: math.radians(_num(t[k], f"{where}.{k}")) if k in t else None  # noqa: E731

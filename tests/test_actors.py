@@ -96,7 +96,47 @@ def test_paper_4_crossing_then_facing_each_other():
 
 
 def test_all_four_scenarios_ship():
-    assert {"paper-1", "paper-2", "paper-3", "paper-4"} <= set(load_scenarios())
+    assert {"paper-1", "paper-2", "paper-3", "paper-4", "walk-circle"} <= set(load_scenarios())
+
+
+def test_circle_after_waypoints_walks_the_line_then_a_whole_lap():
+    raw = {"s": {"actors": {"A": {"waypoints": [[3.0, 1.5], [-1.0, 1.5]], "speed": 1.5,
+                                  "circle": {"center": [-1.0, 0.0], "radius": 1.5, "start_deg": 90.0,
+                                             "laps": 1, "per_deg": 5.0}}}}}
+    a = scenarios_from_raw(raw)["s"].actors["A"]
+    assert len(a.waypoints) == 2 + 72  # the circle's first point is the line's end: not repeated
+    lap = 72 * 2 * 1.5 * math.sin(math.radians(2.5))  # the polygon's perimeter
+    assert a._plan.segs[-1].t1 == pytest.approx(4.0 / 1.5 + lap / 1.5)
+    t_line = 4.0 / 1.5
+    assert actor_pose(a, 1.0).position[:2] == pytest.approx((1.5, 1.5))
+    assert abs(actor_pose(a, 1.0).heading) == pytest.approx(math.pi)  # faces where they walk: west
+    ts = [t_line + 0.05 * k for k in range(1, int(lap / 1.5 / 0.05))]
+    for t in ts:
+        x, y, _ = actor_pose(a, t).position
+        assert math.hypot(x + 1.0, y) == pytest.approx(1.5, abs=0.01)  # on the circle
+        assert _speed(a, t) == pytest.approx(1.5, rel=0.01)  # (a vertex inside dt cuts the corner)
+    # counter-clockwise: a quarter lap in, at the circle's west point, walking south
+    q = t_line + lap / 4 / 1.5
+    assert actor_pose(a, q).position[:2] == pytest.approx((-2.5, 0.0), abs=0.01)
+    assert actor_pose(a, q + 0.1).heading == pytest.approx(-math.pi / 2, abs=math.radians(6))
+    assert actor_pose(a, 100.0).position[:2] == pytest.approx((-1.0, 1.5))  # one lap: back at the start
+    cw = scenarios_from_raw({"s": {"actors": {"A": {"circle": {"radius": 1.0, "clockwise": True, "laps": 0.25,
+                                                                "per_deg": 30}}}}})["s"].actors["A"]
+    assert [tuple(round(v, 9) + 0.0 for v in p) for p in cw.waypoints] == [(1.0, 0.0), (0.866025404, -0.5),
+                                                                         (0.5, -0.866025404), (0.0, -1.0)]
+    with pytest.raises(ConfigError, match=r"A.circle.radius: must be positive"):
+        scenarios_from_raw({"s": {"actors": {"A": {"circle": {"radius": 0}}}}})
+    with pytest.raises(ConfigError, match=r"A.circle: unknown key 'centre'"):
+        scenarios_from_raw({"s": {"actors": {"A": {"circle": {"radius": 1, "centre": [0, 0]}}}}})
+
+
+def test_walk_circle_stays_inside_the_arena_with_margin():
+    a = load_scenario("walk-circle").actors["A"]
+    end = a._plan.segs[-1].t1
+    assert 8.0 < end - a.start_delay < 10.0  # 4 m + a 1.5 m circle at 1.5 m/s
+    for k in range(int(end / 0.1) + 1):
+        x, y, _ = actor_pose(a, k * 0.1).position
+        assert abs(x) <= 3.0 + 1e-9 and abs(y) <= 1.5 + 1e-9  # the arena is 8 m x 6 m
 
 
 def test_bad_scenario_config_names_the_key():
