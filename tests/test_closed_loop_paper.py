@@ -55,3 +55,11 @@ def test_the_paper_in_the_closed_loop(name, autopilot, tmp_path_factory):
     assert out["framing_error_rms"] < RMS_BOUND.get(name, 0.3), out
     assert out["min_actor_distance_m"] >= RADIUS, out
     assert out["left_arena"] is False, out
+    # issue 14: once a transition has ended the shot is held to a few hundredths (paper-2's
+    # actor walks corners all shot long: a fixed camera leans with every turn); the aim and
+    # the plan's own framing are reported
+    steady = out["framing_error_rms_steady"]
+    if steady is not None:
+        assert steady < (0.25 if name == "paper-2" else 0.03), out
+    assert 0.0 <= out["aim_error_deg_rms"] < 15.0, out
+    assert 0.0 <= out["plan_framing_error_rms"] <= out["framing_error_rms"] + 0.05, out
