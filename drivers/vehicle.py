@@ -27,7 +27,7 @@ from typing import Any, AsyncIterator, Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from groundstation import frames
-from groundstation.types import AttitudeCommand, Pose, Quat, VehicleStatus
+from groundstation.types import AttitudeCommand, GimbalAttitude, Pose, Quat, VehicleStatus
 
 from groundstation.drivers import ardupilot, px4
 from groundstation.drivers.errors import (CommandError, CommandTimeout, ConnectError, DriverError, DuplicateSystemError,
@@ -80,6 +80,7 @@ class _Telemetry:
     ext_state_t: float | None = None
     arm_command_t: float = -math.inf
     land_command_t: float = -math.inf
+    gimbal: GimbalAttitude | None = None
 
 
 class Vehicle:
@@ -271,6 +272,16 @@ class Vehicle:
             tel.ext_state_t = t
             if tel.landed is False:
                 tel.armed = True  # in the air, taking off or landing: the motors run
+        elif mtype == "GIMBAL_DEVICE_ATTITUDE_STATUS":
+            q = tuple(float(c) for c in msg.q)
+            if all(math.isfinite(c) for c in q) and abs(sum(c * c for c in q) - 1.0) < 1e-2:
+                roll, pitch, yaw_frd = frames.euler_from_q(q)  # NED/FRD: pitch up +, yaw to the right
+                flags = msg.flags
+                earth = bool(flags & mavlink.GIMBAL_DEVICE_FLAGS_YAW_IN_EARTH_FRAME) or (
+                    not flags & mavlink.GIMBAL_DEVICE_FLAGS_YAW_IN_VEHICLE_FRAME
+                    and bool(flags & mavlink.GIMBAL_DEVICE_FLAGS_YAW_LOCK))
+                yaw = frames.yaw_ned_to_enu(yaw_frd) if earth else frames.wrap_pi(-yaw_frd)
+                tel.gimbal = GimbalAttitude(t, pitch, roll, yaw, not earth)
         elif mtype == "LOCAL_POSITION_NED":
             tel.position_ned = (msg.x, msg.y, msg.z)
         elif mtype == "STATUSTEXT":
@@ -309,7 +320,7 @@ class Vehicle:
                              attitude=tel.attitude, link_ok=self.link_ok, voltage=tel.voltage,
                              autopilot=self.dialect.name, system_status=tel.system_status,
                              attitude_target=tel.attitude_target, landed=tel.landed,
-                             landed_disarmed=self.landed_disarmed)
+                             landed_disarmed=self.landed_disarmed, gimbal=tel.gimbal)
 
     async def status_stream(self) -> AsyncIterator[VehicleStatus]:
         """Every telemetry update as a :class:`VehicleStatus` (the newest if the reader lags)."""
@@ -563,6 +574,23 @@ class Vehicle:
         DO_GIMBAL_MANAGER_PITCHYAW (1000): degrees, yaw clockwise, vehicle frame."""
         await self.command_long(mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, math.degrees(pitch),
                                 -math.degrees(yaw), math.nan, math.nan, 0, 0, 0)
+
+    def point_gimbal(self, pitch: float, yaw: float = 0.0) -> None:
+        """Stream one gimbal setpoint: pitch (rad, up positive) and yaw (rad, CCW from the
+        nose, the vehicle frame) as GIMBAL_MANAGER_SET_PITCHYAW (287), which the gimbal
+        manager takes as a stream, without an acknowledgement (ArduPilot 4.3+, PX4 1.13+)."""
+        self._check_usable()
+        self.send_message(mavlink.MAVLink_gimbal_manager_set_pitchyaw_message(
+            self.sysid, self.compid, 0, 0, float(pitch), float(-yaw), math.nan, math.nan))
+
+    async def request_gimbal_status(self, rate_hz: float) -> None:
+        """Ask for GIMBAL_DEVICE_ATTITUDE_STATUS at ``rate_hz`` (best effort: a vehicle
+        without a gimbal says no, and the camera is then judged by what was asked)."""
+        try:
+            await self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                    mavlink.MAVLINK_MSG_ID_GIMBAL_DEVICE_ATTITUDE_STATUS, 1e6 / rate_hz)
+        except CommandError as exc:
+            log.warning("system %d: no gimbal attitude telemetry: %s", self.sysid, exc)
 
     async def start_recording(self) -> None:
         """VIDEO_START_CAPTURE (2500) on the camera component (or the autopilot)."""

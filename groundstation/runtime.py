@@ -146,27 +146,32 @@ def framing_of(camera: Camera, position: Vec3, orientation: Orientation, subject
     return math.sqrt(err2 / len(targets)), inside, screen
 
 
-def aim_error(camera: Camera, position: Vec3, orientation: Orientation, subjects: Mapping[str, Pose],
-              targets: Mapping[str, tuple[float, float]]) -> float | None:
-    """The angle (deg) between the camera's optical axis and the look-at that puts the
-    shot's subjects on their ``targets`` from ``position`` (one subject: the roll-free aim
-    through its target; two or more: the two-target orientation of the first two), any
-    pitch allowed: what the aim misses, whatever the cause (yaw lag, a body tilt the fixed
-    mount passes on, a pitch the mount cannot take)."""
+def look_at(camera: Camera, position: Vec3, subjects: Mapping[str, Pose],
+            targets: Mapping[str, tuple[float, float]]) -> Orientation | None:
+    """The orientation that puts the shot's subjects on their ``targets`` from ``position``
+    (one subject: the roll-free aim through its target; two or more: the two-target
+    orientation of the first two, with its roll), any pitch allowed; None without them."""
     names = [n for n in targets if n in subjects]
     if not names or len(names) != len(targets):
         return None
     points = [eye_point(subjects[n]) for n in names]
     if len(names) == 1:
         aimed = rollfree_aim(camera, position, points[0], targets[names[0]])
-        if aimed is None:
-            return None
-        want = Orientation(aimed[0], aimed[1]).basis()[1]
-    else:
-        want = exact_two_target_orientation(camera, position, points[0], points[1],
-                                            targets[names[0]], targets[names[1]]).basis()[1]
-    have = orientation.basis()[1]
-    dot = sum(a * b for a, b in zip(want, have))
+        return None if aimed is None else Orientation(aimed[0], aimed[1])
+    return exact_two_target_orientation(camera, position, points[0], points[1],
+                                        targets[names[0]], targets[names[1]])
+
+
+def aim_error(camera: Camera, position: Vec3, orientation: Orientation, subjects: Mapping[str, Pose],
+              targets: Mapping[str, tuple[float, float]]) -> float | None:
+    """The angle (deg) between the camera's optical axis and the :func:`look_at` from
+    ``position``: what the aim misses, whatever the cause (yaw lag, a body tilt the fixed
+    mount passes on, a pitch the mount cannot take)."""
+    want = look_at(camera, position, subjects, targets)
+    if want is None:
+        return None
+    w, have = want.basis()[1], orientation.basis()[1]
+    dot = sum(a * b for a, b in zip(w, have))
     return math.degrees(math.acos(max(-1.0, min(1.0, dot))))
 
 
@@ -241,6 +246,10 @@ class DroneLoop:
         self.stream_fault: str | None = None
         self.hint: Any = None
         self.followed: dict[str, Any] = {}  # subject -> planner.FollowedHeading
+        self.gimbal_command: tuple[float, float] | None = None  # (pitch, yaw offset) rad, last asked
+        self.gimbal_reported = False  # the camera judged by the gimbal's own report
+        self.camera_seen: Orientation | None = None  # the camera as mounted, last judged
+        self._gimbal_sent: tuple[float, float, float] | None = None
         self.failure: str | None = None
         self._restarting = False
         self._landing = False
@@ -291,6 +300,8 @@ class DroneLoop:
         self.response = self._new_response()
         self.estimator = StateEstimator(self.control_config, self.drone_pose(st.world(st.clock.now())) or pose)
         self.last_command = self.last_setpoint = None
+        if not self.camera.mount.is_fixed and hasattr(v, "request_gimbal_status"):
+            await v.request_gimbal_status(st.cfg.rate_hz)  # judge the camera by the gimbal's report
         self.phase = "flying"
         self.in_control_since = st.clock.now()
         return f"taking off to {height:.2f} m"
@@ -380,7 +391,7 @@ class DroneLoop:
         tr = plan_transition(spec, self._planned(t, world, spec), pose, self.camera, t, st.planner_config,
                              st.config.arena,
                              mode=st.interpolation, actors=st.actor_names(world),
-                             camera_pitch=self.last_goal.camera_pitch if self.last_goal is not None else None)
+                             camera_pitch=self._gimbal_pitch_now())
         self.spec, self.transition, self.sentence = spec, tr, sentence
         self.hold_at = None
         self.warnings = tuple(spec.warnings)
@@ -590,6 +601,64 @@ class DroneLoop:
                 heads[s.name] = self.followed[s.name].heading
         return as_planned(world, heads, cfg.lead_s + self.control_config.dt)
 
+    def _gimbal_pitch_now(self) -> float | None:
+        """The camera's pitch a new transition starts from: the gimbal's report, else what
+        it was asked, else the last goal's (a fixed mount has its own)."""
+        g = getattr(self.vehicle.status, "gimbal", None) if not self.camera.mount.is_fixed else None
+        if g is not None:
+            return g.pitch
+        if self.gimbal_command is not None:
+            return self.gimbal_command[0]
+        return self.last_goal.camera_pitch if self.last_goal is not None else None
+
+    def _point_gimbal(self, t: float, world: WorldState, pose: Pose, targets: Mapping[str, tuple[float, float]],
+                      goal: Any) -> None:
+        """Aim the gimbal at the :func:`look_at` of the shot's subjects from where the drone
+        really is (not the goal's pitch: the drone is rarely exactly at its goal): the pitch
+        within the mount's range and, with a yaw axis, the yaw offset from the body's
+        heading within its limit (it takes out the autopilot's yaw lag). Streamed
+        (Vehicle.point_gimbal) while flying, when it changes by 0.05 deg or every 0.2 s."""
+        mount = self.camera.mount
+        want = look_at(self.camera, pose.position, world.bodies, targets) if targets else None
+        if want is None:
+            pitch = goal.camera_pitch if goal is not None else mount.clamp_pitch(0.0)
+            yaw = 0.0
+        else:
+            pitch = mount.clamp_pitch(want.pitch)
+            yaw = 0.0
+            if "yaw" in mount.axes:
+                yaw = max(-mount.yaw_limit, min(mount.yaw_limit, frames.wrap_pi(want.yaw - pose.heading)))
+        self.gimbal_command = (pitch, yaw)
+        send = getattr(self.vehicle, "point_gimbal", None)
+        if send is None or self.phase != "flying":
+            return
+        last = self._gimbal_sent
+        if last is not None and t - last[0] < 0.2 and abs(last[1] - pitch) < math.radians(0.05) \
+                and abs(last[2] - yaw) < math.radians(0.05):
+            return
+        try:
+            send(pitch, yaw)
+            self._gimbal_sent = (t, pitch, yaw)
+        except Exception as exc:  # noqa: BLE001 - a closed link: the supervisor sees it
+            log.debug("gimbal setpoint not sent: %s", exc)
+
+    def _camera_now(self, pose: Pose, status: Any, goal: Any) -> tuple[Vec3, Orientation]:
+        """Where the camera is and looks now, as mounted: a fixed camera with the body;
+        a gimbal by its own report (GIMBAL_DEVICE_ATTITUDE_STATUS, at most 0.3 s old),
+        else by what it was last asked (``gimbal_reported`` says which)."""
+        if self.camera.mount.is_fixed:
+            return camera_pose(pose, self.camera)
+        g = getattr(status, "gimbal", None)
+        if g is not None and status.t - g.t <= 0.3:
+            self.gimbal_reported = True
+            yaw = pose.heading + g.yaw if g.yaw_in_vehicle_frame else g.yaw
+            return camera_pose(pose, self.camera, g.pitch, yaw)
+        self.gimbal_reported = False
+        if self.gimbal_command is not None:
+            pitch, yaw = self.gimbal_command
+            return camera_pose(pose, self.camera, pitch, pose.heading + yaw)
+        return camera_pose(pose, self.camera, goal.camera_pitch if goal is not None else None)
+
     def _publish(self, t: float, world: WorldState, pose: Pose | None, status: Any, setpoint: NavSetpoint | None,
                  goal: Any, command: AttitudeCommand | None) -> None:
         st = self.station
@@ -602,8 +671,10 @@ class DroneLoop:
                 targets = {n: tuple(point.screen_of(n)) for n in point.subjects}
             else:
                 targets = {s.name: tuple(s.screen) for s in self.spec.subjects}
-            position, orientation = camera_pose(pose, self.camera,
-                                                goal_now.camera_pitch if goal_now is not None else None)
+            if not self.camera.mount.is_fixed:
+                self._point_gimbal(t, world, pose, targets, goal_now)
+            position, orientation = self._camera_now(pose, status, goal_now)
+            self.camera_seen = orientation
             err, inside, screen = framing_of(self.camera, position, orientation, world.bodies, targets)
             aim_err = aim_error(self.camera, position, orientation, world.bodies, targets)
             if goal_now is not None:
@@ -734,8 +805,7 @@ class Runtime:
             pose = world.bodies.get(d.cfg.body)
             if pose is None:
                 continue
-            pitch = d.last_goal.camera_pitch if d.last_goal is not None else None
-            position, o = camera_pose(pose, d.camera, pitch)
+            position, o = d._camera_now(pose, d.vehicle.status, d.last_goal)
             cams.append(CameraView(d.name, position, o.yaw, o.pitch, o.roll, d.camera.hfov, d.camera.aspect,
                                    "fixed" if d.camera.mount.is_fixed else "gimbal"))
             path = getattr(d.transition, "path_preview", None)
@@ -931,6 +1001,9 @@ class Runtime:
                 "actors": actors, "setpoint": encode_setpoint(setpoint), "goal": encode_goal(goal),
                 "command": encode_command(command), "framing_error": tel.framing_error, "in_frame": tel.in_frame,
                 "aim_error_deg": tel.aim_error_deg, "plan_framing_error": tel.plan_framing_error,
+                "camera": None if d.camera_seen is None or tel.framing_error is None else {
+                    "yaw": d.camera_seen.yaw, "pitch": d.camera_seen.pitch, "roll": d.camera_seen.roll,
+                    "gimbal": None if d.camera.mount.is_fixed else ("reported" if d.gimbal_reported else "asked")},
                 "screen": {k: list(v) for k, v in tel.screen.items()},
                 "target_screen": {k: list(v) for k, v in tel.target_screen.items()}, "safety": tel.safety, "mode": tel.mode,
                 "armed": tel.armed, "battery": tel.battery, "shot": tel.shot, "progress": tel.shot_progress,

@@ -339,3 +339,19 @@ class VehicleStatus:
     #: on the ground and disarmed, confirmed by a heartbeat (or EXTENDED_SYS_STATE) newer
     #: than the last arm or land command (drivers/vehicle.py Vehicle.landed_disarmed)
     landed_disarmed: bool = False
+    #: the gimbal's own report (GIMBAL_DEVICE_ATTITUDE_STATUS), or None: what the camera
+    #: really does, not what it was asked
+    gimbal: "GimbalAttitude | None" = None
+
+
+@dataclass(frozen=True)
+class GimbalAttitude:
+    """A gimbal's reported attitude at ``t`` (s, station clock): ``pitch`` (rad, above the
+    horizon), ``roll`` (rad) and ``yaw`` (rad, CCW): relative to the vehicle's heading when
+    ``yaw_in_vehicle_frame``, else ENU (CCW from east)."""
+
+    t: float
+    pitch: float
+    roll: float
+    yaw: float
+    yaw_in_vehicle_frame: bool = True

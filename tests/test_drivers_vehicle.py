@@ -153,9 +153,39 @@ def test_ardupilot_connect_status_params_and_commands():
     run(body())
 
 
+def test_the_gimbal_is_streamed_and_reports_its_attitude():
+    """point_gimbal (GIMBAL_MANAGER_SET_PITCHYAW, no ack) moves the fake's gimbal at its
+    slew rate; GIMBAL_DEVICE_ATTITUDE_STATUS comes back as status.gimbal with our signs:
+    pitch up positive, yaw CCW from the nose in the vehicle frame."""
+    async def body():
+        async with sitl_thread(autopilot="px4", port=0, speedup=SPEEDUP,
+                               overrides={**FAST, "gimbal": True}) as sitl:
+            async with await Vehicle.connect(tcp(sitl), timeout=5.0) as v:
+                await v.request_gimbal_status(20.0)
+                v.point_gimbal(math.radians(-25.0), math.radians(15.0))
+                deadline = time.monotonic() + 5.0
+                while time.monotonic() < deadline:
+                    g = v.status.gimbal
+                    if g is not None and abs(g.pitch - math.radians(-25.0)) < 1e-3:
+                        break
+                    await asyncio.sleep(0.05)
+                g = v.status.gimbal
+                assert g is not None and g.yaw_in_vehicle_frame
+                assert math.degrees(g.pitch) == pytest.approx(-25.0, abs=0.1)
+                assert math.degrees(g.yaw) == pytest.approx(15.0, abs=0.1)
+                assert abs(g.roll) < 1e-6
+                v.point_gimbal(math.radians(-80.0), math.nan)  # NaN keeps the yaw
+                await asyncio.sleep(1.0)
+                g = v.status.gimbal
+                assert math.degrees(g.pitch) == pytest.approx(-80.0, abs=0.5)
+                assert math.degrees(g.yaw) == pytest.approx(15.0, abs=0.1)
+    run(body())
+
+
 def test_unsupported_command_names_command_and_result():
     async def body():
-        async with sitl_thread(autopilot="ardupilot", port=0, speedup=SPEEDUP, overrides=FAST) as sitl:
+        async with sitl_thread(autopilot="ardupilot", port=0, speedup=SPEEDUP,
+                               overrides={**FAST, "gimbal": False}) as sitl:
             async with await Vehicle.connect(tcp(sitl), timeout=5.0) as v:
                 with pytest.raises(CommandError) as info:
                     await v.set_gimbal(0.1)

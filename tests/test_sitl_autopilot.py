@@ -345,11 +345,15 @@ def test_autopilot_version_request_and_unknown_command(kind):
 
 @pytest.mark.parametrize("kind", ["ardupilot", "px4"])
 def test_gimbal_and_camera_only_when_configured(kind):
-    r = Rig(kind)
+    r = Rig(kind, gimbal=False)
     assert r.ack(1000, -30, 0) == 3
     assert r.ack(2500) == 3 and r.ack(2501) == 3
     r = Rig(kind, gimbal=True, camera=True)
     assert r.ack(1000, -30, 20) == 0
+    r.sent.clear()
+    r.run(1.0)
+    assert not r.of("GIMBAL_DEVICE_ATTITUDE_STATUS")  # only when asked, as every stream
+    assert r.ack(511, 285, 50000) == 0
     r.run(1.0)
     q = r.of("GIMBAL_DEVICE_ATTITUDE_STATUS")[-1].q
     roll, pitch, yaw = frames.euler_from_q(tuple(q))

@@ -134,8 +134,7 @@ class Autopilot:
         self.streams: dict[int, list[float]] = {HEARTBEAT: [1.0, 0.0]}
         for mid, hz in self.default_streams.items():
             self.streams[mid] = [1.0 / hz, 0.0]
-        if cfg.gimbal:
-            self.streams[GIMBAL_STATUS] = [0.2, 0.0]
+        # the gimbal's attitude status streams only when asked (SET_MESSAGE_INTERVAL 285)
         if cfg.camera:
             self.streams[CAMERA_CAPTURE_STATUS] = [1.0, 0.0]
         self.pending: list[tuple[float, Any]] = []
@@ -258,6 +257,15 @@ class Autopilot:
             return [self.param_msg(pid)]
         if name in ("ATT_POS_MOCAP", "VISION_POSITION_ESTIMATE"):
             return self.mocap(msg, now)
+        if name == "GIMBAL_MANAGER_SET_PITCHYAW":
+            # the streaming form of DO_GIMBAL_MANAGER_PITCHYAW: rad, yaw to the right, in
+            # the vehicle frame (no YAW_LOCK), NaN keeps an axis; no reply
+            if self.cfg.gimbal and msg.target_component in (0, self.compid):
+                self.counters["gimbal_setpoints"] = self.counters.get("gimbal_setpoints", 0) + 1
+                pitch = msg.pitch if math.isfinite(msg.pitch) else self.gimbal_target[0]
+                yaw = msg.yaw if math.isfinite(msg.yaw) else self.gimbal_target[1]
+                self.gimbal_target = (_clamp(pitch, -math.pi / 2, math.radians(30.0)), frames.wrap_pi(yaw))
+            return []
         if name == "SET_GPS_GLOBAL_ORIGIN":
             return self.origin(msg)
         return []
