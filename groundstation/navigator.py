@@ -15,7 +15,10 @@ The paper's four-stage loop, once per tick, as a pure function of the previous
    brake in time (a_b = ``brake_fraction`` x ``max_accel``; the rest is reserve for several
    barriers at once). The desired velocity is projected (Dykstra's alternating
    projections) onto the barriers, the speed limit and the velocities reachable within
-   ``max_accel`` this tick;
+   ``max_accel`` this tick. When that has no answer within ``max_speed`` (an actor
+   walking towards the drone faster than it: the barrier asks for more than ``max_speed``
+   along its normal), the projection is made again within ``escape_speed``: following
+   the goal never flies faster than ``max_speed``, fleeing a walker may;
 4. the setpoint: position, velocity and course (where the camera must look: the goal's
    yaw, corrected for how far the drone lags behind the goal so the subjects stay where
    the goal put them).
@@ -24,7 +27,8 @@ The state is the reference the controller tracks (a point mass that obeys the li
 seeded by :func:`initial_state` from the tracker; re-seed it after a cut or a landing.
 A gap h never crosses zero: the displacement towards a boundary is at most h (the
 distance to a convex obstacle grows at least as fast as its normal component), and
-speed and acceleration never exceed their limits.
+speed and acceleration never exceed their limits (the speed limit is ``max_speed``, or
+up to ``escape_speed`` while a barrier needs more to keep clear of a walking actor).
 """
 
 from __future__ import annotations
@@ -69,6 +73,7 @@ class NavigatorConfig:
     tracking_margin: float = 0.25
     max_dt: float = 0.2
     actor_speed: float = 0.8
+    escape_speed: float = 2.0
     obstacles: tuple[Box, ...] = ()
 
     @property
@@ -119,6 +124,9 @@ def navigator_config_from_table(table: Mapping) -> NavigatorConfig:
     cfg = NavigatorConfig(**kwargs)
     if not cfg.brake_fraction <= 1.0:
         raise ConfigError(f"{where}.brake_fraction: must be in (0, 1], got {cfg.brake_fraction}")
+    if cfg.escape_speed < cfg.max_speed:
+        raise ConfigError(f"{where}.escape_speed: must be at least max_speed ({cfg.max_speed}), "
+                          f"got {cfg.escape_speed}")
     return cfg
 
 
@@ -216,7 +224,7 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
     ``radius`` + ``cfg.keep_out`` (moving with the actor's tracked velocity, grown by
     :func:`actor_reserve`) and the static boxes. Far ones (more than a braking distance plus a tick away) are left out."""
     brake = cfg.brake_accel
-    reach = cfg.max_speed ** 2 / (2.0 * brake) + 2.0 * cfg.max_speed * dt + 0.1
+    reach = cfg.escape_speed ** 2 / (2.0 * brake) + 2.0 * cfg.escape_speed * dt + 0.1
     out: list[Barrier] = []
     lo, hi = geofence_bounds(arena)
     for i in range(3):
@@ -236,7 +244,7 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
         dist = vec.norm(d)
         va = world.velocities.get(name, _ZERO)
         gap = dist - r - actor_reserve(vec.norm(va), cfg)
-        if gap > reach + 2.0 * vec.norm(va) * dt + vec.norm(va) * cfg.max_speed / brake:
+        if gap > reach + 2.0 * vec.norm(va) * dt + vec.norm(va) * cfg.escape_speed / brake:
             continue
         n = vec.scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
         out.append(Barrier(n, vec.dot(va, n) - _approach_limit(gap, brake, dt), gap, repr(name)))
@@ -303,9 +311,9 @@ def _dykstra(start: Vec3, sets, feasible, iterations: int) -> Vec3:
 
 
 def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: NavigatorConfig,
-                  dt: float, iterations: int = 40) -> tuple[Vec3, bool]:
-    """The velocity nearest ``desired`` that meets every barrier, the speed limit and the
-    acceleration limit from ``current``.
+                  dt: float, iterations: int = 40, speed_limit: float | None = None) -> tuple[Vec3, bool]:
+    """The velocity nearest ``desired`` that meets every barrier, the speed limit
+    (``speed_limit``, default ``cfg.max_speed``) and the acceleration limit from ``current``.
 
     Dykstra's projections onto the intersection give a candidate that meets the limits;
     when the barriers are not met to rounding (a thin intersection converges slowly), the
@@ -315,7 +323,8 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
     reach (then the limits are kept and the barriers are not).
     """
     dv = cfg.max_accel * dt
-    speed = lambda v: _ball(v, _ZERO, cfg.max_speed)  # noqa: E731
+    vmax = cfg.max_speed if speed_limit is None else speed_limit
+    speed = lambda v: _ball(v, _ZERO, vmax)  # noqa: E731
     accel = lambda v: _ball(v, current, dv)  # noqa: E731
     halves = [lambda v, b=b: _half_space(v, b) for b in found]
 
@@ -323,7 +332,7 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
         return all(vec.dot(v, b.normal) >= b.bound - tol for b in found)
 
     def meets_limits(v: Vec3, tol: float = 1e-12) -> bool:
-        return vec.norm(v) <= cfg.max_speed + tol and vec.norm(vec.sub(v, current)) <= dv + tol
+        return vec.norm(v) <= vmax + tol and vec.norm(vec.sub(v, current)) <= dv + tol
 
     x = accel(speed(desired))
     if meets_barriers(x):
@@ -333,7 +342,7 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
     x = accel(speed(x))
     if meets_barriers(x):
         return x, True
-    base = _dykstra(current, [speed] + halves, lambda v: meets_barriers(v) and vec.norm(v) <= cfg.max_speed + 1e-12,
+    base = _dykstra(current, [speed] + halves, lambda v: meets_barriers(v) and vec.norm(v) <= vmax + 1e-12,
                     4 * iterations)
     base = speed(base)
     if not (meets_limits(base) and meets_barriers(base)):
@@ -423,6 +432,9 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     # 3. Avoid, with priority: project onto the barriers and the limits.
     found = barriers(x, world, names, radius, arena, cfg, dt)
     v_new, met = safe_velocity(desired, v, found, cfg, dt)
+    if not met and cfg.escape_speed > cfg.max_speed:
+        # An actor walking at the drone faster than max_speed: flee up to escape_speed.
+        v_new, met = safe_velocity(desired, v, found, cfg, dt, speed_limit=cfg.escape_speed)
     if not met:
         tight = sorted((b for b in found if vec.dot(v_new, b.normal) < b.bound - 1e-6), key=lambda b: b.gap)
         who = ", ".join(dict.fromkeys(b.name for b in tight)) or "the limits"
