@@ -8,7 +8,7 @@ Every scenario (paper-1..4 and walk-circle by default) is flown by the real runt
 (tracker, planner, navigator, controller) against the SITL fake over loopback MAVLink and
 NatNet, lock-step on virtual time (groundstation.sim.run_lockstep): the numbers are the
 same on any machine. Each one on both autopilot personalities of the fake (ardupilot, px4)
-and both cameras of config/camera.toml (fixed, gimbal), with framing-space interpolation;
+and the cameras of config/camera.toml (fixed, gimbal: roll and pitch, gimbal3: with yaw), with framing-space interpolation;
 the paper's linear-world interpolation as the baseline only on ardupilot with the fixed
 camera (the shipped defaults). ``--quick``: ardupilot and the fixed camera only.
 
@@ -20,7 +20,8 @@ the fixed camera for D1, which would win over camera.toml's default); the camera
 runtime will really use is read back and checked.
 
 ``--realtime 1,2`` also runs ``groundstation sim --scenario NAME --speed S --json`` as a
-subprocess (wall-clock time, the shipped defaults: ardupilot, fixed camera) per speed.
+subprocess (wall-clock time, ardupilot; the fixed camera and the 3-axis gimbal3, only the
+fixed one with ``--quick``) per speed.
 
 Results: benchmarks/results/framing.json (``rows``: one per flight, the summary's numbers;
 a number the summary does not have, e.g. from an older runtime, is null). Flight logs go
@@ -56,13 +57,14 @@ from groundstation.sim import run_lockstep
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ("paper-1", "paper-2", "paper-3", "paper-4", "walk-circle")
 AUTOPILOTS = ("ardupilot", "px4")
-CAMERAS = ("fixed", "gimbal")
+CAMERAS = ("fixed", "gimbal", "gimbal3")
 # The summary's numbers in the table (out.get: an older runtime may not have them all).
-FIELDS = ("framing_error_rms", "framing_error_rms_steady", "aim_error_deg_rms", "framing_error_max",
-          "in_frame_ratio", "min_actor_distance_m", "tracking_error_rms_m")
+FIELDS = ("framing_error_rms", "framing_error_rms_steady", "aim_error_deg_rms", "plan_framing_error_rms",
+          "framing_error_max", "in_frame_ratio", "min_actor_distance_m", "tracking_error_rms_m")
 KEYS = ("scenario", "autopilot", "camera", "interpolation", "mode")
 SHORT = {"framing_error_rms": "framing rms", "framing_error_rms_steady": "steady rms",
-         "aim_error_deg_rms": "aim rms (deg)", "framing_error_max": "framing max",
+         "aim_error_deg_rms": "aim rms (deg)", "plan_framing_error_rms": "plan floor",
+         "framing_error_max": "framing max",
          "in_frame_ratio": "in frame", "min_actor_distance_m": "closest (m)",
          "tracking_error_rms_m": "tracking rms (m)"}
 
@@ -142,11 +144,12 @@ def groundstation_command() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "groundstation"]
 
 
-def fly_realtime(name: str, speed: float, logs: Path) -> dict:
-    log = logs / f"{name}-realtime-x{speed:g}.gslog"
+def fly_realtime(name: str, speed: float, logs: Path, camera: str = "fixed") -> dict:
+    log = logs / f"{name}-{camera}-realtime-x{speed:g}.gslog"
+    cdir = config_dir(logs / f"config-{name}-ardupilot-{camera}", name, "ardupilot", camera)
     t0 = time.perf_counter()
     proc = subprocess.run(groundstation_command() + ["sim", "--scenario", name, "--speed", f"{speed:g}", "--json",
-                                                     "--log", str(log)],
+                                                     "--log", str(log)] + (["--config", cdir] if cdir else []),
                           capture_output=True, text=True, timeout=600, cwd=str(logs))
     if proc.returncode != 0:
         print(f"bench_framing: {name} at speed {speed:g}: exit {proc.returncode}: {proc.stderr.strip()[-500:]}",
@@ -154,7 +157,7 @@ def fly_realtime(name: str, speed: float, logs: Path) -> dict:
         out = {}
     else:
         out = json.loads(proc.stdout)
-    row = row_of(out, scenario=name, autopilot="ardupilot", camera=camera_used(None), interpolation="framing",
+    row = row_of(out, scenario=name, autopilot="ardupilot", camera=camera_used(cdir), interpolation="framing",
                  mode=f"realtime x{speed:g}")
     row["wall_s"] = round(time.perf_counter() - t0, 2)
     row["flight_log"] = str(log)
@@ -330,10 +333,11 @@ def main(argv=None) -> int:
         rows.append(row)
     for name in scenarios:
         for speed in speeds:
-            row = fly_realtime(name, speed, logs)
-            print(f"  {name} realtime x{speed:g}: framing rms {_fmt('framing_error_rms', row['framing_error_rms'])}"
-                  f" in {row['wall_s']:.1f} s", file=sys.stderr)
-            rows.append(row)
+            for camera in (("fixed",) if args.quick else ("fixed", "gimbal3")):
+                row = fly_realtime(name, speed, logs, camera)
+                print(f"  {name} {camera} realtime x{speed:g}: framing rms "
+                      f"{_fmt('framing_error_rms', row['framing_error_rms'])} in {row['wall_s']:.1f} s", file=sys.stderr)
+                rows.append(row)
     print(text_table(rows))
     if args.markdown:
         print()

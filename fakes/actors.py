@@ -38,6 +38,9 @@ class ActorScript:
     turn_rate: float = math.radians(180.0)  # rad/s
     eye_height: float = 1.6  # m
     start_delay: float = 0.0  # s standing at the first waypoint before walking
+    #: m/s^2 a walk between stops starts and ends with (a person does not reach 1.5 m/s in
+    #: one step); None: the speed changes at once, as the paper's scripted actors
+    accel: float | None = None
     _plan: "_Plan" = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
@@ -45,6 +48,8 @@ class ActorScript:
             raise ValueError(f"actor {self.name}: needs at least one waypoint")
         if self.speed <= 0 or self.turn_rate <= 0:
             raise ValueError(f"actor {self.name}: speed and turn_rate must be positive")
+        if self.accel is not None and not self.accel > 0:
+            raise ValueError(f"actor {self.name}: accel must be positive")
         object.__setattr__(self, "_plan", _Plan.build(self))
 
 
@@ -110,9 +115,16 @@ class _Plan:
                 h = _chase(h, tgt, s.turn_rate * (tt - te))
                 tgt, te = target, tt
                 events.append((tt, h, tgt))
-        return _Plan(segs, period, head0, events)
+        plan = _Plan(segs, period, head0, events)
+        if s.accel is not None:
+            plan.warp = _Warp.of(segs, s.speed, s.accel, period)
+        return plan
+
+    warp: "_Warp | None" = None
 
     def position(self, t: float) -> Vec2:
+        if self.warp is not None:
+            t = self.warp.old(t)
         if self.period:
             t = t % self.period
         i = max(0, bisect.bisect_right(self.starts, t) - 1)
@@ -123,6 +135,8 @@ class _Plan:
         return (sg.p0[0] + u * (sg.p1[0] - sg.p0[0]), sg.p0[1] + u * (sg.p1[1] - sg.p0[1]))
 
     def heading(self, t: float, rate: float) -> float:
+        if self.warp is not None:
+            t = self.warp.old(t)
         if self.period and t > self.period:
             # laps after the first two repeat the second one (the chase has settled by then)
             lap = int(t // self.period)
@@ -133,6 +147,68 @@ class _Plan:
             return wrap_pi(self.head0)
         te, h, tgt = self.events[i]
         return wrap_pi(_chase(h, tgt, rate * (t - te)))
+
+
+class _Warp:
+    """Time with accelerations: each walk between stops (consecutive moving segments at
+    ``speed``) starts from rest and ends at rest at ``accel``, taking longer; everything
+    after it later by as much. ``old(t)`` is the time of the instant-speed plan whose pose
+    the actor has at ``t`` (s)."""
+
+    def __init__(self, pieces: list[tuple[float, float, float, float, float]], period: float,
+                 old_period: float, speed: float, accel: float) -> None:
+        self.pieces = pieces  # (new t0, new t1, old t0, old t1, run length m; 0 = a stop)
+        self.starts = [p[0] for p in pieces]
+        self.period, self.old_period, self.v, self.a = period, old_period, speed, accel
+
+    @staticmethod
+    def of(segs: list["_Seg"], speed: float, accel: float, period: float) -> "_Warp":
+        runs: list[list[float]] = []  # [old t0, old t1, moving?]
+        for sg in segs:
+            moving = sg.p0 != sg.p1
+            if runs and runs[-1][2] == moving and abs(runs[-1][1] - sg.t0) < 1e-12:
+                runs[-1][1] = sg.t1
+            else:
+                runs.append([sg.t0, sg.t1, moving])
+        pieces, t = [], 0.0
+        for o0, o1, moving in runs:
+            if not moving:
+                pieces.append((t, t + (o1 - o0), o0, o1, 0.0))
+                t += o1 - o0
+                continue
+            length = speed * (o1 - o0)
+            ramp = speed * speed / accel  # m to reach speed and to stop again
+            dur = length / speed + speed / accel if length >= ramp else 2.0 * math.sqrt(length / accel)
+            pieces.append((t, t + dur, o0, o1, length))
+            t += dur
+        return _Warp(pieces, t if period else 0.0, period, speed, accel)
+
+    def _distance(self, tau: float, length: float) -> float:
+        v, a = self.v, self.a
+        if length < v * v / a:  # a triangle: never at full speed
+            half = math.sqrt(length / a)
+            return 0.5 * a * tau * tau if tau <= half else length - 0.5 * a * (2 * half - tau) ** 2
+        t_ramp = v / a
+        total = length / v + t_ramp
+        if tau <= t_ramp:
+            return 0.5 * a * tau * tau
+        if tau >= total - t_ramp:
+            return length - 0.5 * a * (total - tau) ** 2
+        return 0.5 * v * t_ramp + v * (tau - t_ramp)
+
+    def old(self, t: float) -> float:
+        lap = 0.0
+        if self.period:
+            lap, t = t // self.period, t % self.period
+        i = max(0, bisect.bisect_right(self.starts, t) - 1)
+        n0, n1, o0, o1, length = self.pieces[i]
+        if t >= n1:
+            old = o1 + (t - n1)  # past the end of the plan: standing where it ends
+        elif length == 0.0:
+            old = o0 + (t - n0)
+        else:
+            old = o0 + self._distance(t - n0, length) / self.v
+        return lap * self.old_period + old
 
 
 def _chase(h: float, target: float, step: float) -> float:
@@ -221,7 +297,7 @@ _num = number  # one home for config number checks: groundstation.config
 
 def _actor(name: str, t: Mapping, where: str) -> tuple[ActorScript, str | None]:
     known = {"waypoints", "rounded_rectangle", "circle", "speed", "pause_s", "pauses", "loop", "heading_deg",
-             "final_heading_deg", "face", "turn_rate_deg", "eye_height", "start_delay"}
+             "final_heading_deg", "face", "turn_rate_deg", "eye_height", "start_delay", "accel"}
     for key in t:
         if key not in known:
             raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(sorted(known))})")
@@ -283,7 +359,8 @@ def _actor(name: str, t: Mapping, where: str) -> tuple[ActorScript, str | None]:
         final_heading=deg("final_heading_deg"),
         turn_rate=math.radians(_num(t.get("turn_rate_deg", 180.0), f"{where}.turn_rate_deg", True)),
         eye_height=_num(t.get("eye_height", 1.6), f"{where}.eye_height", True),
-        start_delay=_num(t.get("start_delay", 0.0), f"{where}.start_delay"))
+        start_delay=_num(t.get("start_delay", 0.0), f"{where}.start_delay"),
+        accel=_num(t["accel"], f"{where}.accel", True) if "accel" in t else None)
     face = t.get("face")
     return script, (str(face) if face is not None else None)
 
@@ -339,7 +416,7 @@ def scenarios_from_raw(raw: Mapping) -> dict[str, Scenario]:
             s = built[aname]
             built[aname] = ActorScript(s.name, s.waypoints, s.speed, s.pauses, s.loop, s.heading,
                                        math.atan2(b[1] - a[1], b[0] - a[0]), s.turn_rate, s.eye_height,
-                                       s.start_delay)
+                                       s.start_delay, s.accel)
         out[sname] = Scenario(sname, str(st.get("description", "")), built, _drones(sname, st.get("drones")),
                               _script(sname, st.get("script", "")))
     return out

@@ -218,6 +218,22 @@ def actor_reserve(speed: float, cfg: NavigatorConfig) -> float:
     return max(speed * speed / (2.0 * cfg.brake_accel), cfg.actor_speed ** 2 / (2.0 * cfg.max_accel))
 
 
+def walking_reserve(world: WorldState, actors: Collection[str], cfg: NavigatorConfig) -> dict[str, float]:
+    """Per walking actor, how much more (m) :func:`actor_reserve` keeps from it than from a
+    still one: the planner keeps its goals out by as much (planner.goal_at ``walking``),
+    or the barrier and the goal fight and the drone is pushed about (issue 14: walk-circle's
+    1.5 m/s walker kept 2.8 m off while the medium shot was placed at 1.55 m)."""
+    still = actor_reserve(0.0, cfg)
+    out = {}
+    for name in actors:
+        v = world.velocities.get(name)
+        if v is not None:
+            extra = actor_reserve(math.hypot(v[0], v[1]), cfg) - still
+            if extra > 1e-3:
+                out[name] = extra
+    return out
+
+
 def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius: float,
              arena: ArenaConfig, cfg: NavigatorConfig, dt: float) -> list[Barrier]:
     """Every barrier near ``position``: the geofence's six walls, each actor's sphere of

@@ -472,8 +472,11 @@ def _inside(lo: Vec, hi: Vec, p: Vec, tol: float = 1e-9) -> bool:
     return all(lo[i] - tol <= p[i] <= hi[i] + tol for i in range(3))
 
 
-def _too_close(p: Vec, poses: Mapping[str, Pose], actors: Collection[str], radius: float) -> list[str]:
-    return [n for n in actors if n in poses and math.dist(p, poses[n].position) < radius - 1e-9]
+def _too_close(p: Vec, poses: Mapping[str, Pose], actors: Collection[str], radius: float,
+               extra: Mapping[str, float] | None = None) -> list[str]:
+    """The actors ``p`` is within ``radius`` (m) of, plus each one's ``extra`` (m)."""
+    extra = extra or {}
+    return [n for n in actors if n in poses and math.dist(p, poses[n].position) < radius + extra.get(n, 0.0) - 1e-9]
 
 
 def _aim(camera: Camera, position: Vec, names: tuple[str, ...], screens: tuple[tuple[float, float], ...],
@@ -520,7 +523,7 @@ def placement_at(position: Vec, orientation: Orientation, point: FramingPoint,
 
 
 def clear_position(position: Vec, poses: Mapping[str, Pose], actors: Collection[str], radius: float,
-                   arena: ArenaConfig) -> Vec:
+                   arena: ArenaConfig, extra: Mapping[str, float] | None = None) -> Vec:
     """The nearest point to ``position`` inside the geofence and outside every actor's
     ``radius``: clamped into the geofence, then pushed out radially from the actor's eye
     point; against a wall, out along the wall (the coordinates the wall fixed are kept).
@@ -532,7 +535,7 @@ def clear_position(position: Vec, poses: Mapping[str, Pose], actors: Collection[
 
     p = clamp(position)
     for _ in range(8):
-        close = _too_close(p, poses, actors, radius)
+        close = _too_close(p, poses, actors, radius, extra)
         if not close:
             break
         for name in close:
@@ -540,7 +543,7 @@ def clear_position(position: Vec, poses: Mapping[str, Pose], actors: Collection[
             d = vec.sub(p, c)
             if vec.norm(d) < 1e-9:
                 d = (1e-9, 0.0, 0.0)
-            r = radius + 1e-6
+            r = radius + (extra or {}).get(name, 0.0) + 1e-6
             pushed = clamp(vec.add(c, vec.scale(d, r / vec.norm(d))))
             if math.dist(pushed, c) < r:
                 # A wall stops the radial push: keep what the wall fixed, move along it.
@@ -556,15 +559,15 @@ def clear_position(position: Vec, poses: Mapping[str, Pose], actors: Collection[
                         dd[i] *= math.sqrt(left) / norm_free
                 pushed = clamp(vec.add(c, tuple(dd)))  # type: ignore[arg-type]
             p = pushed
-    if _too_close(p, poses, actors, radius):
+    if _too_close(p, poses, actors, radius, extra):
         # Jammed in a corner (three walls fix every coordinate): the nearest allowed point
         # of a few hundred on the spheres of the actors in the way.
-        r = radius + 1e-6
         best = None
-        for name in _too_close(p, poses, actors, radius):
+        for name in _too_close(p, poses, actors, radius, extra):
+            r = radius + (extra or {}).get(name, 0.0) + 1e-6
             c = poses[name].position
             for q in (vec.add(c, vec.scale(u, r)) for u in _SPHERE):
-                if _inside(lo, hi, q, 0.0) and not _too_close(q, poses, actors, radius):
+                if _inside(lo, hi, q, 0.0) and not _too_close(q, poses, actors, radius, extra):
                     if best is None or math.dist(q, position) < math.dist(best, position):
                         best = q
         p = best if best is not None else p
@@ -586,15 +589,17 @@ _SPHERE = _fibonacci_sphere(400)
 
 def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: Mapping[str, Pose],
              camera: Camera, arena: ArenaConfig, cfg: PlannerConfig, actors: Collection[str],
-             hint: Placement | None) -> tuple[Placement, list[str]]:
-    """The nearest allowed placement to ``placement`` (module docstring), and why it moved."""
+             hint: Placement | None, extra: Mapping[str, float] | None = None) -> tuple[Placement, list[str]]:
+    """The nearest allowed placement to ``placement`` (module docstring), and why it moved.
+    ``extra`` (m) per actor on top of the clearance: a walking actor's reserve."""
+    extra = extra or {}
     radius = arena.actor_radius + cfg.clearance_margin
     lo, hi = geofence_bounds(arena)
     warnings: list[str] = []
     everyone = set(actors) | set(point.subjects)
 
     def ok(p: Placement) -> bool:
-        return _inside(lo, hi, p.position) and not _too_close(p.position, poses, everyone, radius)
+        return _inside(lo, hi, p.position) and not _too_close(p.position, poses, everyone, radius, extra)
 
     if ok(placement):
         return placement, warnings
@@ -603,11 +608,14 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
         name = point.subjects[0]
         target = poses[name].position
         d = math.dist(current.position, target)
-        if d < radius:
-            grown = replace(point, framed_height=point.framed_height * radius / max(d, 1e-6) * (1.0 + 1e-9))
+        keep = radius + extra.get(name, 0.0)
+        if d < keep:
+            grown = replace(point, framed_height=point.framed_height * keep / max(d, 1e-6) * (1.0 + 1e-9))
             current = realize(grown, spec, poses, camera, hint)
+            why = (f"{arena.actor_radius:.2f} m safety radius" if keep == radius else
+                   f"{keep - cfg.clearance_margin:.2f} m a walking actor keeps (its safety radius and its reserve)")
             warnings.append(f"{spec.size.value} of {name!r} puts the camera {d:.2f} m from it, inside the "
-                            f"{arena.actor_radius:.2f} m safety radius: camera moved out to "
+                            f"{why}: camera moved out to "
                             f"{math.dist(current.position, target):.2f} m along its ray (framed "
                             f"{grown.framed_height:.2f} m high instead of {point.framed_height:.2f} m)")
             point = grown
@@ -621,7 +629,7 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
                     reach = min(reach, (hi[i] - target[i]) / u[i])
                 elif u[i] < -1e-12:
                     reach = min(reach, (lo[i] - target[i]) / u[i])
-            if radius <= reach < dist:
+            if keep <= reach < dist:
                 shrunk = replace(point, framed_height=point.framed_height * reach / dist * (1.0 - 1e-6))
                 candidate = realize(shrunk, spec, poses, camera, hint)
                 if ok(candidate):
@@ -636,7 +644,7 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
         a, b = poses[left].position, poses[right].position
         length = math.dist(a, b)
         alpha = toric.alpha
-        k = radius * math.sin(alpha) / length
+        k = (radius + max(extra.get(left, 0.0), extra.get(right, 0.0))) * math.sin(alpha) / length
         if k < 1.0 and math.asin(k) <= 0.5 * (math.pi - alpha):
             beta_lo, beta_hi = math.asin(k) + 1e-6, math.pi - alpha - math.asin(k) - 1e-6
             beta = min(beta_hi, max(beta_lo, toric.beta))
@@ -651,9 +659,9 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
         # Outside the geofence the torus offers no continuous way in (its far side can be
         # metres beyond a wall): the clamp below is continuous, and re-aims the camera.
     if not ok(current):
-        position = clear_position(current.position, poses, everyone, radius, arena)
+        position = clear_position(current.position, poses, everyone, radius, arena, extra)
         orientation = _aim(camera, position, point.subjects, point.screen, poses)
-        close = _too_close(current.position, poses, everyone, radius)
+        close = _too_close(current.position, poses, everyone, radius, extra)
         why = (f"inside the safety radius of {', '.join(repr(n) for n in sorted(close))}" if close
                else "outside the geofence")
         warnings.append(f"no placement of the shot is allowed here (the camera would be {why}): camera "
@@ -745,7 +753,8 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
 
 
 def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
-          arena: ArenaConfig, hint: Placement | None) -> tuple[Placement, FramingPoint, float, list[str]]:
+          arena: ArenaConfig, hint: Placement | None,
+          extra: Mapping[str, float] | None = None) -> tuple[Placement, FramingPoint, float, list[str]]:
     if tr.start.manifold == "orbit":
         hint = None  # an orbit's placements are on the other side of the pair: no hint for its torus
     final = place(tr.spec, poses, camera, hint)
@@ -758,7 +767,7 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
         point = replace(pf, weight=w)
         placement, warnings = _linear_goal(tr, w, point, poses, camera, arena, cfg)
     elif tr.start.manifold == "orbit":
-        end, warnings = _allowed(final, pf, tr.spec, poses, camera, arena, cfg, tr.actors, hint)
+        end, warnings = _allowed(final, pf, tr.spec, poses, camera, arena, cfg, tr.actors, hint, extra)
         keep = arena.actor_radius + cfg.clearance_margin + 0.05
         placement, point = _orbit_tick(tr.start, end, pf, w, tr.turn, poses, camera, arena, keep)
     else:
@@ -768,7 +777,7 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
         point = blend(start, pf, w, tr.turn)
         placement = realize(point, tr.spec, poses, camera, hint)
         warnings = list(placement.warnings)
-    placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, hint)
+    placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, hint, extra)
     return placement, point, s, warnings + more
 
 
@@ -841,16 +850,20 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
 
 
 def goal_at(tr: Transition, world: WorldState, t: float, camera: Camera, cfg: PlannerConfig,
-            arena: ArenaConfig, hint: Placement | None = None) -> PlannerOutput:
+            arena: ArenaConfig, hint: Placement | None = None,
+            walking: Mapping[str, float] | None = None) -> PlannerOutput:
     """The camera goal at time ``t`` (s) against the actors' current poses in ``world``.
 
     ``hint``: the previous tick's ``PlannerOutput.placement`` (speeds up the torus fit).
+    ``walking``: metres each walking actor is kept on top of the clearance (the
+    navigator's reserve for an actor who may turn towards the drone: the runtime gives
+    navigator.walking_reserve), so the goal is one the navigator lets the drone reach.
     Before t0 the goal is the start framing; after tf the shot held, tracking the actors.
     Raises :class:`PlannerError` when a subject has no pose.
     """
     poses = _poses(tr.spec, world)
     try:
-        placement, point, s, warnings = _tick(tr, poses, t, camera, cfg, arena, hint)
+        placement, point, s, warnings = _tick(tr, poses, t, camera, cfg, arena, hint, walking)
     except PlacementError as exc:
         raise PlannerError(str(exc)) from None
     o = placement.orientation

@@ -573,8 +573,10 @@ class DroneLoop:
             return replace(sp, t=t), (0.0, 0.0, 0.0), None
         from groundstation.navigator import initial_state, navigate
         from groundstation.planner import goal_at
+        from groundstation.navigator import walking_reserve
+        walking = walking_reserve(world, st.actor_names(world), st.navigator_config)
         out = goal_at(self.transition, self._planned(t, world, self.transition.spec), t, self.camera,
-                      st.planner_config, st.config.arena, hint=self.hint)
+                      st.planner_config, st.config.arena, hint=self.hint, walking=walking)
         self.hint = getattr(out, "placement", None)
         self.progress = out.progress
         if out.warnings:

@@ -87,3 +87,26 @@ def test_subjects_outside_the_frame_are_panned_in_not_stepped():
     assert max(steps) < math.radians(150.0)  # deg/s: an autopilot flies this, not a 60 deg step
     no_pan = plan_transition(spec, world, drone, CAM, 0.0, replace(cfg, pan_in_s=0.0), CFG.arena, actors=("A",))
     assert no_pan.pan_from is None
+
+
+def test_a_walking_actor_is_framed_from_where_the_navigator_lets_the_drone_be():
+    """The navigator keeps a walker's braking distance on top of the clearance (it may turn
+    towards the drone); the planner keeps its goals out by as much, so the two never fight
+    (walk-circle's 1.5 m/s walker: the goal at 1.55 m, the barrier at 2.8 m)."""
+    from groundstation.navigator import actor_reserve, load_navigator_config, walking_reserve
+    nav = load_navigator_config()
+    cfg = load_planner_config()
+    actor = Pose.from_heading(0.0, (0.0, 0.0, 0.0), 0.0)
+    still = WorldState(0.0, {"A": actor}, {"A": (0.0, 0.0, 0.0)})
+    walking = WorldState(0.0, {"A": actor}, {"A": (1.5, 0.0, 0.0)})
+    assert walking_reserve(still, ["A"], nav) == {}
+    extra = walking_reserve(walking, ["A"], nav)
+    assert math.isclose(extra["A"], actor_reserve(1.5, nav) - actor_reserve(0.0, nav))
+    spec = direct(parse("MS on A 34left"), CFG.framing, ["A"])
+    drone = Pose.from_heading(0.0, (-3.0, -2.0, 1.6), 0.0)
+    tr = plan_transition(spec, still, drone, CAM, 0.0, cfg, CFG.arena, actors=("A",))
+    near = goal_at(tr, still, 100.0, CAM, cfg, CFG.arena).goal.position
+    far = goal_at(tr, walking, 100.0, CAM, cfg, CFG.arena, walking=extra)
+    assert math.dist(far.goal.position, actor.position) >= CFG.arena.actor_radius + cfg.clearance_margin + extra["A"] - 1e-6
+    assert math.dist(far.goal.position, actor.position) > math.dist(near, actor.position) + 0.5
+    assert any("walking actor" in w for w in far.warnings), far.warnings
