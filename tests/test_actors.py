@@ -148,3 +148,32 @@ def test_bad_scenario_config_names_the_key():
         scenarios_from_raw({"s1": {"actors": {"A": {"waypoints": [[0, 0]], "face": "C"}}}})
     with pytest.raises(ConfigError, match="no scenario 'paper-9'"):
         load_scenario("paper-9")
+
+
+def test_an_actor_with_an_acceleration_starts_and_stops_as_a_person_does():
+    """accel: each walk between stops ramps 0 -> speed -> 0 at accel, later by speed/accel;
+    the path is the same, the pauses keep their length; None keeps the instant steps."""
+    import math
+    from groundstation.fakes.actors import ActorScript, actor_pose
+    walk = ((0.0, 0.0), (4.0, 0.0), (4.0, 2.0))
+    ramped = ActorScript("A", walk, speed=1.5, pauses=(1.0, 0.0, 0.0), accel=1.0)
+    instant = ActorScript("A", walk, speed=1.5, pauses=(1.0, 0.0, 0.0))
+    dt = 0.01
+    speeds = []
+    for i in range(1, 900):
+        a, b = actor_pose(ramped, (i - 1) * dt).position, actor_pose(ramped, i * dt).position
+        speeds.append(math.dist(a, b) / dt)
+    accels = [abs(v1 - v0) / dt for v0, v1 in zip(speeds, speeds[1:])]
+    assert max(speeds) <= 1.5 + 1e-6 and max(speeds) > 1.49
+    # away from the corner (a direction change, not a speed change: 1 s standing, 1.5 s of
+    # ramp over 1.125 m, 2.875 m at 1.5 m/s) the speed ramps
+    corner = 1.0 + 1.5 + 2.875 / 1.5
+    assert max(a for i, a in enumerate(accels) if abs(i * dt - corner) > 0.1) <= 1.0 + 0.05
+    end_r = actor_pose(ramped, 20.0).position
+    assert end_r == actor_pose(instant, 20.0).position == (4.0, 2.0, 1.6)
+    # 6 m at 1.5 m/s after 1 s standing: instant at 5.0 s, ramped 1.5 s later
+    assert actor_pose(instant, 5.0).position == (4.0, 2.0, 1.6)
+    assert actor_pose(ramped, 6.4).position != (4.0, 2.0, 1.6)
+    assert actor_pose(ramped, 6.55).position == pytest.approx((4.0, 2.0, 1.6), abs=1e-9)
+    with pytest.raises(ValueError, match="accel must be positive"):
+        ActorScript("A", walk, accel=0.0)
