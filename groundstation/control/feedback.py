@@ -7,13 +7,15 @@ THAT IS SENT (real autopilots turn the thrust vector to the target's at once and
 after it, so the tilt must be meant about the target yaw, not the measured one), saturated
 to the tilt limit, the position error limited so that it asks for at most ``max_speed``.
 
-Aim (:func:`aim`): the absolute course the camera needs, led by the autopilot's measured
-lag behind a yaw ramp (``yaw_lag`` times the course rate), with the course rate as body
-yaw-rate feed-forward where configured. The station closes no yaw loop of its own: the
-autopilot's attitude loop tracks an absolute target, and nothing the station integrates
-can drift away from the real yaw. Altitude through the climb-rate model. No integral
-state, so saturation cannot wind anything up; the returned (saturated) command is the one
-to feed :meth:`StateEstimator.step`.
+Aim (:func:`aim`): the absolute course the camera needs, led by the inverse of the
+autopilot's yaw loop to second order (its measured lag behind a yaw ramp, ``yaw_lag``
+times the course rate, plus ``yaw_lag2`` times the course acceleration; both from
+:class:`CourseTracker`), with the course rate as body yaw-rate feed-forward where
+configured. The station closes no yaw loop of its own: the autopilot's attitude loop
+tracks an absolute target, and nothing the station integrates can drift away from the
+real yaw; the lead is feed-forward only, so a wrong yaw model cannot destabilise it.
+Altitude through the climb-rate model. No integral state, so saturation cannot wind
+anything up; the returned (saturated) command is the one to feed :meth:`StateEstimator.step`.
 """
 
 from __future__ import annotations
@@ -86,13 +88,76 @@ class CourseRate:
         return self.rate
 
 
-def aim(course: float, course_rate: float, cfg: ControlConfig) -> tuple[float, float]:
+class CourseTracker:
+    """The course reference's rate (rad/s) and acceleration (rad/s^2) from the successive
+    setpoints' courses: a Kalman filter on [course, rate, acceleration] with white-jerk
+    process noise ``jerk`` (rad/s^3) measured by the course (jitter ``sigma``, rad). The
+    navigator gives a course, not its derivatives; differencing and low-passing them (the
+    older :class:`CourseRate`) lags the rate by its time constant and has no acceleration
+    at all, so the aim came late into every turn and overshot out of it. An innovation
+    beyond ``step`` (rad) is a course step, not a turn: the course is reset to it, the rate
+    and acceleration kept; so is a gap beyond ``max_gap`` (s). Plain floats (50 Hz tick)."""
+
+    def __init__(self, jerk: float = 20.0, sigma: float = math.radians(0.3),
+                 step: float = math.radians(15.0), max_gap: float = 0.5) -> None:
+        self.jerk, self.sigma, self.step, self.max_gap = jerk, sigma, step, max_gap
+        self.course = self.rate = self.accel = 0.0
+        self.t: float | None = None
+        self._P = [[sigma * sigma, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 10.0]]
+
+    def _reset(self, t: float, course: float) -> None:
+        self.t, self.course = t, course
+        s2 = self.sigma * self.sigma
+        self._P = [[s2, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 10.0]]
+
+    def update(self, t: float, course: float) -> tuple[float, float]:
+        """(rate rad/s, acceleration rad/s^2) after the course (rad) at ``t`` (s)."""
+        if self.t is None or t - self.t > self.max_gap:
+            self._reset(t, course)
+            self.rate = self.accel = 0.0
+            return self.rate, self.accel
+        dt = t - self.t
+        if dt <= 0.0:
+            return self.rate, self.accel
+        self.t = t
+        # predict: x = F x, P = F P F' + Q (constant acceleration, white jerk)
+        c = self.course + dt * self.rate + 0.5 * dt * dt * self.accel
+        r = self.rate + dt * self.accel
+        a = self.accel
+        P = self._P
+        h = 0.5 * dt * dt
+        F = ((1.0, dt, h), (0.0, 1.0, dt), (0.0, 0.0, 1.0))
+        FP = [[sum(F[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+        q = self.jerk * self.jerk
+        d2, d3, d4, d5 = dt * dt, dt ** 3, dt ** 4, dt ** 5
+        Q = ((d5 / 20.0, d4 / 8.0, d3 / 6.0), (d4 / 8.0, d3 / 3.0, d2 / 2.0), (d3 / 6.0, d2 / 2.0, dt))
+        P = [[sum(FP[i][k] * F[j][k] for k in range(3)) + q * Q[i][j] for j in range(3)] for i in range(3)]
+        innovation = wrap_pi(course - c)
+        if abs(innovation) > self.step:  # a step, not a turn
+            self.course, self.rate, self.accel, self._P = wrap_pi(course), r, a, P
+            return self.rate, self.accel
+        S = P[0][0] + self.sigma * self.sigma
+        K = [P[i][0] / S for i in range(3)]
+        self.course = wrap_pi(c + K[0] * innovation)
+        self.rate = r + K[1] * innovation
+        self.accel = a + K[2] * innovation
+        self._P = [[P[i][j] - K[i] * P[0][j] for j in range(3)] for i in range(3)]
+        return self.rate, self.accel
+
+
+def aim(course: float, course_rate: float, cfg: ControlConfig,
+        course_accel: float = 0.0) -> tuple[float, float]:
     """(yaw to send rad, body yaw-rate feed-forward rad/s) for a camera that must point
-    along ``course`` (rad, ENU) turning at ``course_rate`` (rad/s): the course led by the
-    autopilot's ramp lag (so its yaw arrives on the course, not ``yaw_lag`` behind it), the
-    rate limited to ``max_yaw_rate``; the feed-forward only with ``yaw_rate_ff``."""
+    along ``course`` (rad, ENU) turning at ``course_rate`` (rad/s) and speeding its turn up
+    at ``course_accel`` (rad/s^2): the course led by the inverse of the autopilot's yaw loop
+    to second order, ``yaw_lag`` x the rate (its ramp lag) + ``yaw_lag2`` x the acceleration
+    (the lag of a turn's onset and end: models.lead_series), so its yaw arrives on the
+    course, not behind it on the way in and past it on the way out; the rate limited to
+    ``max_yaw_rate``, the acceleration to ``max_yaw_accel``; the feed-forward only with
+    ``yaw_rate_ff``."""
     rate = clamp(course_rate, cfg.max_yaw_rate)
-    return wrap_pi(course + cfg.yaw_lag * rate), (rate if cfg.yaw_rate_ff else 0.0)
+    accel = clamp(course_accel, cfg.max_yaw_accel)
+    return wrap_pi(course + cfg.yaw_lag * rate + cfg.yaw_lag2 * accel), (rate if cfg.yaw_rate_ff else 0.0)
 
 
 class ThrustLoop:
@@ -134,16 +199,21 @@ class LqrController:
         Az, Bz = vertical_model(cfg.dt, cfg.tau_climb, cfg.k_climb)
         self.L_z = dlqr(Az, Bz, np.diag([cfg.lqr_q_z, cfg.lqr_q_vz]), np.array([[cfg.lqr_r_z]])).ravel().tolist()
         self.thrust_loop = ThrustLoop(cfg)
-        self.course_rate = CourseRate(limit=cfg.max_yaw_rate)
+        self.course_ref = CourseTracker(cfg.course_jerk_noise, cfg.sigma_course, cfg.course_step)
 
     def command(self, t: float, est: EstimatedState, sp: NavSetpoint, accel: Vec3 = (0.0, 0.0, 0.0),
-                course_rate: float | None = None) -> AttitudeCommand:
+                course_rate: float | None = None, course_accel: float | None = None) -> AttitudeCommand:
         """The saturated command at ``t`` (s) for setpoint ``sp`` with reference acceleration
-        ``accel`` (m/s^2, ENU) as feed-forward and the course's rate (rad/s; None: from the
-        setpoints' courses)."""
+        ``accel`` (m/s^2, ENU) as feed-forward and the course's rate (rad/s) and acceleration
+        (rad/s^2) (None: tracked from the setpoints' courses; a rate given alone: no
+        acceleration)."""
         cfg, L = self.cfg, self.L
-        rate = self.course_rate.update(t, sp.course)
-        yaw, yaw_rate = aim(sp.course, rate if course_rate is None else course_rate, cfg)
+        rate, c_acc = self.course_ref.update(t, sp.course)
+        if course_rate is not None:
+            rate, c_acc = course_rate, 0.0 if course_accel is None else course_accel
+        elif course_accel is not None:
+            c_acc = course_accel
+        yaw, yaw_rate = aim(sp.course, rate, cfg, c_acc)
         # u = ff - L1 (v - v_r + (L0/L1) e) - L2 (a - a_r): far away, (L0/L1) e is a speed
         # demand; it is limited to max_speed so a drone is not flung at a distant target
         ex, ey = est.position[0] - sp.position[0], est.position[1] - sp.position[1]

@@ -10,7 +10,9 @@ to our own fake. Each ZOH-discretised with sample time ``T`` (s):
   v' = a - v/tau, a' = (k u - a)/tau_tilt (the autopilot's tilt lag, its dead time lumped in);
 * course: not a feedback model any more. The station sends the absolute course the camera
   needs and the autopilot's own attitude loop tracks it; what the aim needs of that loop
-  is how far it trails a ramp, ``yaw_lag`` (s), to lead the course by (feedback.aim);
+  is how far it trails a ramp, ``yaw_lag`` (s), to lead the course by, and the second-order
+  term of that lag, ``yaw_lag2`` (s^2, times the course acceleration): the first two terms
+  of the inverse of the fitted yaw loop, :func:`lead_series` (feedback.aim);
 * vertical, state (z m, vz m/s), input the climb-rate command (m/s): vz lags k_climb u
   by tau_climb; plus an online hover-thrust estimate for thrust autopilots (:class:`HoverThrust`).
 
@@ -51,6 +53,7 @@ class ControlConfig:
     tau_tilt: float = 0.18  # s, the tilt's lag behind the command (its dead time lumped in)
     tilt_delay: float = 0.04  # s, the dead time alone (informational: the fit's L)
     yaw_lag: float = 0.26  # s, how far the yaw trails a quaternion yaw ramp (the aim leads by it)
+    yaw_lag2: float = 0.0  # s^2, the lag's second-order term: the aim leads by yaw_lag2 x the course acceleration
     yaw_rate_ff: bool = False  # also send the course rate as body yaw-rate feed-forward
     tau_climb: float = 0.45  # s, climb-rate lag (t63 of the recorded climb steps)
     k_climb: float = 1.0
@@ -59,6 +62,7 @@ class ControlConfig:
     # vehicle limits
     max_tilt: float = math.radians(20.0)  # rad, on roll and on pitch
     max_yaw_rate: float = math.radians(90.0)  # rad/s, the most the aim's lead and feed-forward assume
+    max_yaw_accel: float = math.radians(250.0)  # rad/s^2, the most course acceleration the aim leads
     max_climb_rate: float = 1.0  # m/s
     max_speed: float = 2.0  # m/s, the most the position error asks for (the reference's velocity adds)
     # LQR weights (per axis: position error, velocity error, tilt-acceleration error; input)
@@ -78,6 +82,10 @@ class ControlConfig:
     tilt_noise: float = 3.0  # m/s^3, process noise of the tilt acceleration (its lag is a model)
     yaw_accel_noise: float = 5.0  # rad/s^2, the course filter's process noise (autopilots reach ~5)
     max_age: float = 0.1  # s, a mocap frame older than this is late: predict only
+    # the course reference's tracker (feedback.CourseTracker: the aim's rate and acceleration)
+    course_jerk_noise: float = 20.0  # rad/s^3, white-jerk process noise of the navigator's course
+    sigma_course: float = math.radians(0.3)  # rad, the course's jitter (1 sigma)
+    course_step: float = math.radians(15.0)  # rad, an innovation this big is a course step, not a turn
     # cascaded PID (ArduPilot's position controller structure)
     pid_pos_p: float = 1.5  # 1/s, position error -> velocity
     pid_vel_p: float = 3.0  # 1/s, velocity error -> acceleration
@@ -152,10 +160,11 @@ def control_config_from_raw(raw: Mapping[str, Any], autopilot: str | None = None
     if cfg.controller not in ("lqr", "pid"):
         raise ConfigError(f"control.toml: controller must be \"lqr\" or \"pid\", not {cfg.controller!r}")
     for name in ("dt", "tau", "k", "tau_tilt", "tau_climb", "k_climb", "max_tilt",
-                 "max_yaw_rate", "max_climb_rate", "max_speed"):
+                 "max_yaw_rate", "max_yaw_accel", "max_climb_rate", "max_speed",
+                 "course_jerk_noise", "sigma_course", "course_step"):
         if getattr(cfg, name) <= 0.0:
             raise ConfigError(f"control.toml: {name} must be positive")
-    for name in ("yaw_lag", "tilt_delay"):
+    for name in ("yaw_lag", "yaw_lag2", "tilt_delay"):
         if getattr(cfg, name) < 0.0:
             raise ConfigError(f"control.toml: {name} must not be negative")
     return cfg
@@ -251,6 +260,38 @@ def translation_model(T: float, tau: float, k: float, course: float,
 def vertical_model(T: float, tau_z: float, k_z: float) -> tuple[np.ndarray, np.ndarray]:
     """Vertical model, state [z, vz], input the climb-rate command (m/s): vz lags k_z u."""
     return first_order_axis(T, tau_z, k_z / tau_z)
+
+
+def lead_series(num: tuple[float, ...], den: tuple[float, ...], delay: float = 0.0) -> tuple[float, float]:
+    """(a1 s, a2 s^2): the first two terms of the inverse of a unity-gain yaw loop
+    Y/C = exp(-delay s) num(s)/den(s) (coefficients in ascending powers of s), as a series
+    C/Y = 1 + a1 s + a2 s^2 + ...: a command c + a1 c' + a2 c'' makes the yaw follow a
+    course c without the lag a1 (a ramp's) and the second-order one a2 (a turn's onset or
+    end), up to the third derivative. a1 is the ramp lag (``yaw_lag``), a2 ``yaw_lag2``."""
+    n = list(num) + [0.0] * 3
+    d = list(den) + [0.0] * 3
+    if n[0] == 0.0 or abs(d[0] / n[0] - 1.0) > 1e-9:
+        raise ValueError("lead_series: the loop must have unit gain at s = 0")
+    q0 = 1.0
+    q1 = (d[1] - n[1] * q0) / n[0]
+    q2 = (d[2] - n[1] * q1 - n[2] * q0) / n[0]
+    return q1 + delay * q0, q2 + delay * q1 + 0.5 * delay * delay * q0
+
+
+def cascade_yaw_loop(kp: float, wr: float, zr: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(num, den) of PX4's yaw cascade without rate feed-forward, linear part of the form the
+    recording is fitted with (tests/data/autopilot/px4-sih fits.json ``joint_cascade``):
+    w_c = Kp (c - y), w'' = wr^2 (w_c - w) - 2 zr wr w', y' = w:
+    Y/C = Kp wr^2 / (s^3 + 2 zr wr s^2 + wr^2 s + Kp wr^2)."""
+    return (kp * wr * wr,), (kp * wr * wr, wr * wr, 2.0 * zr * wr, 1.0)
+
+
+def two_stage_yaw_loop(tc: float, wr: float, zr: float, kff: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(num, den) of ArduCopter's two-stage yaw (tests/data/autopilot/FIDELITY.md), linear
+    part: the shaped target T/C = 1/(1 + tc s), then y'' = wr^2 (T - y) + 2 zr wr (kff T' - y'):
+    Y/C = (wr^2 + 2 zr wr kff s) / ((1 + tc s)(s^2 + 2 zr wr s + wr^2))."""
+    w2, b = wr * wr, 2.0 * zr * wr
+    return (w2, b * kff), (w2, b + tc * w2, 1.0 + tc * b, tc)
 
 
 def body_accel_from_attitude(roll: float, pitch: float, g: float = G) -> tuple[float, float]:
