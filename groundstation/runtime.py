@@ -148,18 +148,24 @@ def framing_of(camera: Camera, position: Vec3, orientation: Orientation, subject
 
 def look_at(camera: Camera, position: Vec3, subjects: Mapping[str, Pose],
             targets: Mapping[str, tuple[float, float]]) -> Orientation | None:
-    """The orientation that puts the shot's subjects on their ``targets`` from ``position``
-    (one subject: the roll-free aim through its target; two or more: the two-target
-    orientation of the first two, with its roll), any pitch allowed; None without them."""
+    """The roll-free orientation that puts the shot's subjects on their ``targets`` from
+    ``position``, any pitch allowed: one subject, the aim through its target; several, the
+    mean of each one's roll-free aim (no drone camera rolls, and the two-target solution
+    with roll is wild when the subjects line up with the camera, as paper-4's crossing
+    does); None without them."""
     names = [n for n in targets if n in subjects]
     if not names or len(names) != len(targets):
         return None
-    points = [eye_point(subjects[n]) for n in names]
-    if len(names) == 1:
-        aimed = rollfree_aim(camera, position, points[0], targets[names[0]])
-        return None if aimed is None else Orientation(aimed[0], aimed[1])
-    return exact_two_target_orientation(camera, position, points[0], points[1],
-                                        targets[names[0]], targets[names[1]])
+    aims = [rollfree_aim(camera, position, eye_point(subjects[n]), targets[n]) for n in names]
+    if any(a is None for a in aims):
+        if len(names) < 2:
+            return None
+        points = [eye_point(subjects[n]) for n in names]
+        o = exact_two_target_orientation(camera, position, points[0], points[1],
+                                         targets[names[0]], targets[names[1]])
+        return Orientation(o.yaw, o.pitch)
+    yaw = math.atan2(sum(math.sin(a[0]) for a in aims), sum(math.cos(a[0]) for a in aims))
+    return Orientation(yaw, sum(a[1] for a in aims) / len(aims))
 
 
 def aim_error(camera: Camera, position: Vec3, orientation: Orientation, subjects: Mapping[str, Pose],

@@ -6,9 +6,11 @@ What it shows: the transition starts where the drone really is and the camera ke
 actors framed while it moves (paper-4 starts with the pair seen in the other left/right
 order: the camera orbits A round the end of the pair), and the drone itself, not only its
 setpoint, stays outside every actor's safety radius and inside the arena.
-Flown on both personalities of the fake (fitted to the recorded ArduCopter and PX4), each
-with the model the runtime picks for its dialect, and judged through the fixed camera as
-mounted (it tilts with the body). About 70 s (eight flights of about 8 s each).
+Flown on the ArduCopter personality of the fake (fitted to the recorded ArduCopter), with
+the model the runtime picks for its dialect, and judged through the fixed camera as
+mounted (it tilts with the body). About 35 s (four flights). Both personalities fly the
+3-axis gimbal camera in tests/test_closed_loop_framing.py (issue 14's numbers), and every
+camera on both in benchmarks/bench_framing.py.
 
 Bounds: in frame at least 95 % of the shot; framing RMS under 0.3, except paper-4 under
 0.4: its actors walk through each other's line of sight, where the best composition a
@@ -24,7 +26,9 @@ from groundstation.config import load_config
 from groundstation.sim import run_lockstep
 
 SCENARIOS = ("paper-1", "paper-2", "paper-3", "paper-4")
-AUTOPILOTS = ("ardupilot", "px4")
+#: the fixed camera on ArduPilot; both personalities fly the gimbal camera in
+#: tests/test_closed_loop_framing.py (and every camera on both in benchmarks/bench_framing.py)
+AUTOPILOTS = ("ardupilot",)
 RADIUS = load_config().arena.actor_radius
 RMS_BOUND = {"paper-4": 0.4}
 RUNS: dict = {}
