@@ -248,14 +248,15 @@ def draw_figures(scenarios, logs: Path, before: Path | None, out_dir: Path) -> l
     for name in scenarios:
         fig, ax = plt.subplots(figsize=(8, 3.2))
         drew = False
-        for label, path, color in (("before", before / f"{name}.gslog" if before else None, "tab:grey"),
-                                   ("after", logs / f"{name}.gslog", "tab:blue")):
+        for label, path, color in (("before, fixed", before / f"{name}.gslog" if before else None, "tab:grey"),
+                                   ("after, fixed", logs / f"{name}.gslog", "tab:blue"),
+                                   ("after, 3-axis gimbal", logs / log_name(name, camera="gimbal3"), "tab:orange")):
             if path is None or not path.exists():
-                if label == "before":
+                if label.startswith("before"):
                     ax.plot([], [], color=color, label="before: no flight log")
                 continue
             ts, fe, rms = framing_series(path)
-            after = label == "after"  # drawn thin over a wide pale "before": both show where they agree
+            after = label.startswith("after")  # drawn thin over a wide pale "before": both show where they agree
             ax.plot(ts, fe, color=color, lw=1.0 if after else 2.4, alpha=1.0 if after else 0.5,
                     label=f"{label}: rms {rms:.3f}" if math.isfinite(rms) else f"{label}: no framed ticks")
             drew = True
@@ -266,7 +267,7 @@ def draw_figures(scenarios, logs: Path, before: Path | None, out_dir: Path) -> l
         ax.set_ylim(bottom=0.0)
         ax.set_xlabel("t since the first framed tick (s)")
         ax.set_ylabel("framing error (screen units)")
-        ax.set_title(f"{name}: framing error over time (ardupilot, fixed camera, lock-step)", fontsize=9)
+        ax.set_title(f"{name}: framing error over time (ardupilot, lock-step; before = 95f9118)", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
         fig.tight_layout()

@@ -380,7 +380,7 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
 # ---------------------------------------------------------------------------
 
 
-def _course(goal: CameraGoal, position: Vec3, world: WorldState) -> float:
+def course_from(goal: CameraGoal, position: Vec3, world: WorldState) -> float:
     """The goal's yaw, turned by how differently the subjects bear from ``position`` than
     from the goal's position (their mean change of azimuth): the camera keeps them where
     the goal put them while the drone lags. Subjects from ``goal.framing.subjects``."""
@@ -419,7 +419,7 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     dt = t - state.t
     warnings: list[str] = []
     if dt <= 0.0:
-        sp = NavSetpoint(state.t, state.position, state.velocity, _course(goal, state.position, world))
+        sp = NavSetpoint(state.t, state.position, state.velocity, course_from(goal, state.position, world))
         return NavOutput(sp, _ZERO, state, ())
     if dt > cfg.max_dt:
         warnings.append(f"{dt:.3f} s since the last tick: integrated as {cfg.max_dt:.3f} s")
@@ -465,5 +465,5 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
         x_new = tuple(min(max(x_new[i], lo[i]), hi[i]) for i in range(3))  # type: ignore[assignment]
     accel = vec.scale(vec.sub(v_new, v), 1.0 / dt)
     new_state = NavigatorState(t, x_new, v_new, g, vg)  # type: ignore[arg-type]
-    sp = NavSetpoint(t, x_new, v_new, _course(goal, x_new, world))
+    sp = NavSetpoint(t, x_new, v_new, course_from(goal, x_new, world))
     return NavOutput(sp, accel, new_state, tuple(warnings))

@@ -431,6 +431,13 @@ class DroneLoop:
                     else:
                         setpoint, accel, goal = self._navigate(t, world)
                         est = self.estimator.step(t, self.last_command, seen)
+                        if goal is not None:
+                            # the aim from where the drone is (and will be when the command
+                            # acts), not from its setpoint (issue 14)
+                            from groundstation.navigator import course_from
+                            ahead = self.control_config.dt
+                            here = tuple(est.position[i] + est.velocity[i] * ahead for i in range(3))
+                            setpoint = replace(setpoint, course=course_from(goal, here, world))
                         command = self.controller.command(t, est, setpoint, accel)
                     self.failure = None
                 except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
@@ -627,6 +634,8 @@ class DroneLoop:
         heading within its limit (it takes out the autopilot's yaw lag). Streamed
         (Vehicle.point_gimbal) while flying, when it changes by 0.05 deg or every 0.2 s."""
         mount = self.camera.mount
+        # from where the drone and the subjects are now: a gimbal turns within the tick (a
+        # lead of one tick for both made paper-2's 3-axis framing 0.004 -> 0.012)
         want = look_at(self.camera, pose.position, world.bodies, targets) if targets else None
         if want is None:
             pitch = goal.camera_pitch if goal is not None else mount.clamp_pitch(0.0)
