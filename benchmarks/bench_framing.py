@@ -292,6 +292,9 @@ def main(argv=None) -> int:
     p.add_argument("--no-baseline", action="store_true", help="skip the linear-interpolation baseline")
     p.add_argument("--realtime", default="", metavar="SPEEDS",
                    help="also `groundstation sim --speed S --json` per speed, e.g. 1,2 (defaults only)")
+    p.add_argument("--realtime-cameras", default="fixed,gimbal3", metavar="CAMERAS",
+                   help="the cameras of the --realtime runs (default: %(default)s; --quick: fixed)")
+    p.add_argument("--no-lockstep", action="store_true", help="only the --realtime runs")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "framing.json"), help="results JSON")
     p.add_argument("--markdown", action="store_true", help="also print the table as README-ready markdown")
     p.add_argument("--logs", default=None, metavar="DIR", help="flight logs here (default: a new temporary folder)")
@@ -327,14 +330,15 @@ def main(argv=None) -> int:
           f"flight logs in {logs}", file=sys.stderr)
     rows = []
     t_start = time.perf_counter()
-    for (name, autopilot, camera, interpolation) in plan(scenarios, args.quick, not args.no_baseline):
+    for (name, autopilot, camera, interpolation) in ([] if args.no_lockstep else
+                                                     plan(scenarios, args.quick, not args.no_baseline)):
         row = fly(name, autopilot, camera, interpolation, logs)
         print(f"  {name} {autopilot} {camera} {interpolation}: framing rms "
               f"{_fmt('framing_error_rms', row['framing_error_rms'])} in {row['wall_s']:.1f} s", file=sys.stderr)
         rows.append(row)
     for name in scenarios:
         for speed in speeds:
-            for camera in (("fixed",) if args.quick else ("fixed", "gimbal3")):
+            for camera in (("fixed",) if args.quick else _names(args.realtime_cameras)):
                 row = fly_realtime(name, speed, logs, camera)
                 print(f"  {name} {camera} realtime x{speed:g}: framing rms "
                       f"{_fmt('framing_error_rms', row['framing_error_rms'])} in {row['wall_s']:.1f} s", file=sys.stderr)
