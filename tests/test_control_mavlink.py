@@ -12,8 +12,8 @@ airframe is the fake's, fitted to the recorded real autopilots, not the controll
 model; the model is the one the runtime picks for the autopilot.
 
 Each controller flies one flight with every manoeuvre in turn; the ArduPilot flights of
-"lqr" and "pid" run at the same time on two fakes, then the PX4 (thrust) flights after
-a short identification of the PX4 airframe. About 120 s in all.
+"lqr" and "pid" run at the same time on two fakes, then the PX4 (thrust) flights on the
+PX4 model of config/control.toml. About 100 s in all.
 """
 
 from __future__ import annotations
@@ -33,11 +33,8 @@ from groundstation.drivers.vehicle import Vehicle
 from groundstation.clock import Clock
 from groundstation.config import load_config
 from groundstation.control import make_controller
-from groundstation.control.identify import decide, fit_all, log_responses
 from groundstation.control.models import ControlConfig, load_control_config
-from groundstation.flightlog import read_log
 from groundstation.frames import wrap_pi
-from groundstation.identify_flight import StepTest, fly_step_tests
 from groundstation.runtime import DroneConfig, Runtime, StationConfig
 from groundstation.types import NavSetpoint, Pose
 
@@ -377,22 +374,15 @@ def test_course_step_across_180_degrees_goes_the_short_way(ardupilot_flights, na
 #: The PID tuned for the PX4 airframe (in config, as a user would for this vehicle): its drag
 #: (tau ~1 s) must come from the velocity loop; gentler than a drag-free tuning for its 0.25 s tilt lag.
 PX4_PID = dict(pid_pos_p=2.0, pid_vel_p=4.0, pid_vel_i=2.0, pid_vel_imax=2.0)
-PX4_PLAN = (StepTest("pitch", -math.radians(5), 1.2, 2.0), StepTest("pitch", math.radians(5), 1.2, 2.0),
-            StepTest("roll", math.radians(5), 1.2, 2.0), StepTest("roll", -math.radians(5), 1.2, 2.0))
 
 
 @pytest.fixture(scope="module")
-def px4_flights(sitl_config, tmp_path_factory):
-    """Identify the PX4 airframe's translation (the default model is the ArduPilot one's),
-    then the 2 m step and the circle on thrust, both controllers at once."""
-    log = tmp_path_factory.mktemp("px4") / "steps.jsonl"
-    fake = FakeProcess("px4", sitl_config)
-    try:
-        asyncio.run(asyncio.wait_for(fly_step_tests(fake.url, log, plan=PX4_PLAN, slack=SLACK), 60))
-    finally:
-        fake.close()
-    fits = fit_all(log_responses(read_log(log).records))
-    model = {k: v for k, v in decide(fits).values.items() if k in ("tau", "k", "tau_tilt")}
+def px4_flights(sitl_config):
+    """The 2 m step and the circle on thrust, both controllers at once, on the model the
+    runtime picks for PX4 (config/control.toml [px4], fitted to the recorded PX4; the
+    identification flight itself is tests/test_identify.py's)."""
+    px4 = load_control_config(None, "px4")
+    model = {"tau": px4.tau, "k": px4.k, "tau_tilt": px4.tau_tilt}
     fakes = {name: FakeProcess("px4", sitl_config) for name in CONTROLLERS}
     try:
         async def both():
@@ -405,17 +395,15 @@ def px4_flights(sitl_config, tmp_path_factory):
     finally:
         for f in fakes.values():
             f.close()
-    print(f"\npx4 identified: {fits['translation'].describe()}; {fits['tilt'].describe()}")
     for name, r in results.items():
         print(f"px4 {name}: {r}")
-    return fits, results
+    return model, results
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_px4_thrust_step_and_circle(px4_flights, name):
-    fits, results = px4_flights
-    tau = {p.key: p.value for p in fits["translation"].params}["tau"]
-    assert 0.5 < tau < 1.5  # SIH-like drag: 1.6 N s/m on 1.5 kg (plus the quadratic part)
+    model, results = px4_flights
+    assert 0.5 < model["tau"] < 1.5  # SIH-like drag: 1.6 N s/m on 1.5 kg (plus the quadratic part)
     r = results[name]
     check_flight(r)
     overshoot, settle = r["step"]
