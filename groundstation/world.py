@@ -4,10 +4,10 @@ Why: the planner needs each body's latest pose, its velocity and acceleration, i
 heading, and to know when a body has gone stale, and it must never see a NaN, a broken
 quaternion or a marker swap that throws a body across the room.
 
-Per body, a constant-acceleration Kalman filter (filterpy ``KalmanFilter``, state
-[x, vx, ax, y, vy, ay, z, vz, az], continuous white-jerk process noise of spectral density
-``jerk_psd`` (m^2/s^5), measurement noise ``position_sigma`` (m) per axis) estimates
-velocity (m/s) and acceleration (m/s^2). A missing or late frame is a prediction without
+Per body, a constant-acceleration Kalman filter (state [x, vx, ax, y, vy, ay, z, vz, az],
+continuous white-jerk process noise of spectral density ``jerk_psd`` (m^2/s^5),
+measurement noise ``position_sigma`` (m) per axis) estimates velocity (m/s) and
+acceleration (m/s^2): filterpy's ``KalmanFilter`` to 1e-9, factorised per axis (:class:`_Track`). A missing or late frame is a prediction without
 an update: the next accepted pose predicts over the whole gap (exact for this model), and
 :meth:`Tracker.state` extrapolates the estimate to the asked time without changing it.
 
@@ -31,10 +31,6 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
-
-import numpy as np
-from filterpy.common import Q_continuous_white_noise
-from filterpy.kalman import KalmanFilter
 
 from groundstation.config import ConfigError, load_raw
 from groundstation.frames import heading_of_enu_q
@@ -78,45 +74,85 @@ def load_tracker_config(user_dir: str | Path | None = None) -> TrackerConfig:
     return TrackerConfig.from_table(load_raw(user_dir).get("mocap.toml", {}).get("tracker", {}))
 
 
-def _f_block(dt: float) -> np.ndarray:
-    one = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-    return np.kron(np.eye(3), one)
-
-
-_H = np.zeros((3, 9))
-_H[0, 0] = _H[1, 3] = _H[2, 6] = 1.0
+def white_jerk_q(dt: float, q: float) -> tuple[float, float, float, float, float, float]:
+    """The process noise of one axis of the constant-acceleration model over ``dt`` (s) for
+    a white jerk of spectral density ``q`` (m^2/s^5): the upper triangle (00, 01, 02, 11, 12,
+    22) of filterpy's ``Q_continuous_white_noise(dim=3)``, in closed form."""
+    d2 = dt * dt
+    d3 = d2 * dt
+    return (q * d3 * d2 / 20.0, q * d2 * d2 / 8.0, q * d3 / 6.0, q * d3 / 3.0, q * d2 / 2.0, q * dt)
 
 
 class _Track:
-    """One body's filter and its last accepted pose."""
+    """One body's constant-acceleration Kalman filter and its last accepted pose.
+
+    The 9-state filter ([x, vx, ax, y, vy, ay, z, vz, az]) factorises: the axes share the
+    transition, the process noise, the measurement noise and the initial covariance, so they
+    share one 3x3 covariance for all time, and each position is a scalar update (module
+    docstring). So one covariance ``P`` (its upper triangle) and three [p, v, a] states, in
+    plain floats: the same numbers as filterpy's 9-state filter (tests/test_world_filter.py,
+    to 1e-9), without rebuilding F and Q as matrices on every frame (issue 15: 0.44 ms a
+    body update before, a few microseconds now)."""
+
+    __slots__ = ("x", "P", "r", "q", "t_filter", "pose")
 
     def __init__(self, pose: Pose, cfg: TrackerConfig):
-        kf = KalmanFilter(dim_x=9, dim_z=3)
-        kf.x = np.zeros((9, 1))
-        kf.x[[0, 3, 6], 0] = pose.position
-        kf.P = np.kron(np.eye(3), np.diag([cfg.position_sigma ** 2, (0.5 * cfg.max_speed) ** 2, 10.0 ** 2]))
-        kf.H = _H
-        kf.R = np.eye(3) * cfg.position_sigma ** 2
-        self.kf = kf
+        self.x = [[float(p), 0.0, 0.0] for p in pose.position]
+        # P00, P01, P02, P11, P12, P22 of every axis (diagonal at the start)
+        self.P = (cfg.position_sigma ** 2, 0.0, 0.0, (0.5 * cfg.max_speed) ** 2, 0.0, 10.0 ** 2)
+        self.r = cfg.position_sigma ** 2
+        self.q = cfg.jerk_psd
         self.t_filter = pose.t
         self.pose = pose
-        self.cfg = cfg
 
     def add(self, pose: Pose) -> None:
         dt = pose.t - self.t_filter
+        p00, p01, p02, p11, p12, p22 = self.P
         if dt > 0:
-            self.kf.predict(F=_f_block(dt), Q=Q_continuous_white_noise(
-                dim=3, dt=dt, spectral_density=self.cfg.jerk_psd, block_size=3, order_by_dim=True))
-        self.kf.update(np.asarray(pose.position, dtype=float).reshape(3, 1))
+            h = 0.5 * dt * dt
+            for x in self.x:  # x' = F x
+                x[0] += dt * x[1] + h * x[2]
+                x[1] += dt * x[2]
+            # P' = F P F' + Q, with F = [[1, dt, h], [0, 1, dt], [0, 0, 1]]
+            a00 = p00 + dt * p01 + h * p02
+            a01 = p01 + dt * p11 + h * p12
+            a02 = p02 + dt * p12 + h * p22
+            a11 = p11 + dt * p12
+            a12 = p12 + dt * p22
+            q00, q01, q02, q11, q12, q22 = white_jerk_q(dt, self.q)
+            p00 = a00 + dt * a01 + h * a02 + q00
+            p01 = a01 + dt * a02 + q01
+            p02 = a02 + q02
+            p11 = a11 + dt * a12 + q11
+            p12 = a12 + q12
+            p22 = p22 + q22
+        # the scalar update of each axis' position, the Joseph form as filterpy's
+        s = p00 + self.r
+        k0, k1, k2 = p00 / s, p01 / s, p02 / s
+        for x, z in zip(self.x, pose.position):
+            e = z - x[0]
+            x[0] += k0 * e
+            x[1] += k1 * e
+            x[2] += k2 * e
+        # (I - K H) P (I - K H)' + K r K'
+        r = self.r
+        m0 = 1.0 - k0
+        self.P = (m0 * m0 * p00 + k0 * k0 * r,
+                  m0 * (p01 - k1 * p00) + k0 * k1 * r,
+                  m0 * (p02 - k2 * p00) + k0 * k2 * r,
+                  p11 - 2.0 * k1 * p01 + k1 * k1 * p00 + k1 * k1 * r,
+                  p12 - k1 * p02 - k2 * p01 + k1 * k2 * p00 + k1 * k2 * r,
+                  p22 - 2.0 * k2 * p02 + k2 * k2 * p00 + k2 * k2 * r)
         self.t_filter = pose.t
         self.pose = pose
 
     def estimate(self, t: float) -> tuple[Vec3, Vec3]:
         """(velocity, acceleration) at ``t``, extrapolated from the filter without changing it."""
         dt = t - self.t_filter
-        x = _f_block(dt) @ self.kf.x if dt > 0 else self.kf.x
-        x = x[:, 0]
-        return (float(x[1]), float(x[4]), float(x[7])), (float(x[2]), float(x[5]), float(x[8]))
+        if dt <= 0:
+            return (self.x[0][1], self.x[1][1], self.x[2][1]), (self.x[0][2], self.x[1][2], self.x[2][2])
+        return ((self.x[0][1] + dt * self.x[0][2], self.x[1][1] + dt * self.x[1][2], self.x[2][1] + dt * self.x[2][2]),
+                (self.x[0][2], self.x[1][2], self.x[2][2]))
 
 
 class Tracker:
