@@ -235,12 +235,15 @@ def walking_reserve(world: WorldState, actors: Collection[str], cfg: NavigatorCo
 
 
 def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius: float,
-             arena: ArenaConfig, cfg: NavigatorConfig, dt: float) -> list[Barrier]:
+             arena: ArenaConfig, cfg: NavigatorConfig, dt: float, speed: float | None = None) -> list[Barrier]:
     """Every barrier near ``position``: the geofence's six walls, each actor's sphere of
     ``radius`` + ``cfg.keep_out`` (moving with the actor's tracked velocity, grown by
-    :func:`actor_reserve`) and the static boxes. Far ones (more than a braking distance plus a tick away) are left out."""
+    :func:`actor_reserve`) and the static boxes. Far ones (more than a braking distance plus
+    a tick away at ``speed``, m/s: the fastest this tick can fly, default ``escape_speed``)
+    are left out: none of them can bind (an acute wedge's tip is farther than its sides)."""
     brake = cfg.brake_accel
-    reach = cfg.escape_speed ** 2 / (2.0 * brake) + 2.0 * cfg.escape_speed * dt + 0.1
+    fastest = cfg.escape_speed if speed is None else min(cfg.escape_speed, speed)
+    reach = fastest ** 2 / (2.0 * brake) + 2.0 * fastest * dt + 0.1
     out: list[Barrier] = []
     lo, hi = geofence_bounds(arena)
     for i in range(3):
@@ -260,7 +263,7 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
         dist = vec.norm(d)
         va = world.velocities.get(name, _ZERO)
         gap = dist - r - actor_reserve(vec.norm(va), cfg)
-        if gap > reach + 2.0 * vec.norm(va) * dt + vec.norm(va) * cfg.escape_speed / brake:
+        if gap > reach + 2.0 * vec.norm(va) * dt + vec.norm(va) * fastest / brake:
             continue
         n = vec.scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
         out.append(Barrier(n, vec.dot(va, n) - _approach_limit(gap, brake, dt), gap, repr(name)))
@@ -446,7 +449,8 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     desired = _truncate(desired, cfg.max_speed)
 
     # 3. Avoid, with priority: project onto the barriers and the limits.
-    found = barriers(x, world, names, radius, arena, cfg, dt)
+    # no velocity this tick can be faster than the present one plus max_accel x dt
+    found = barriers(x, world, names, radius, arena, cfg, dt, vec.norm(v) + cfg.max_accel * dt)
     v_new, met = safe_velocity(desired, v, found, cfg, dt)
     if not met and cfg.escape_speed > cfg.max_speed:
         # An actor walking at the drone faster than max_speed: flee up to escape_speed.
