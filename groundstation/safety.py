@@ -136,6 +136,10 @@ def brake_conflict(position: Vec, velocity: Vec, actors: Mapping[str, Vec], cfg:
         return None
     track = braking_track(position, velocity, cfg)
     end = track[-1][1]
+    # how far the drone can get along its path, and how long it takes: an actor farther
+    # than that plus its own walk plus the radius cannot be reached (no segment test)
+    reach = sum(math.dist(a[1], b[1]) for a, b in zip(track, track[1:]))
+    t_end = track[-1][0]
     found: list[tuple[float, BrakeConflict]] = []
     for name, eye in sorted(actors.items()):
         if not all(math.isfinite(c) for c in eye):
@@ -144,6 +148,8 @@ def brake_conflict(position: Vec, velocity: Vec, actors: Mapping[str, Vec], cfg:
         va = tuple((actor_velocities or {}).get(name, (0.0, 0.0, 0.0)))
         if not all(math.isfinite(c) for c in va):
             va = (0.0, 0.0, 0.0)
+        if now - reach - math.sqrt(sum(c * c for c in va)) * t_end > radius:
+            continue
         if now > 1e-9:
             n = tuple((position[k] - eye[k]) / now for k in range(3))
             toward = sum(va[k] * n[k] for k in range(3))
