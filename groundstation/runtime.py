@@ -259,6 +259,11 @@ class DroneLoop:
         self.failure: str | None = None
         self._restarting = False
         self._landing = False
+        #: an optional timing hook (benchmarks/bench_station.py): when a dict, each tick adds
+        #: the nanoseconds (time.perf_counter_ns) of its phases under "supervisor", "planner",
+        #: "navigator", "estimator_controller", "encode_send" and "publish"; None (the
+        #: default): not timed, nothing is done
+        self.profile: dict[str, int] | None = None
 
     # -- commands -----------------------------------------------------------------
 
@@ -408,9 +413,14 @@ class DroneLoop:
     def tick(self, t: float, world: WorldState) -> None:
         """One control period at station time ``t`` (s): supervise, plan, navigate, control, send."""
         st = self.station
+        prof = self.profile
+        if prof is not None:
+            t0 = time.perf_counter_ns()
         pose = self.drone_pose(world)
         status = self.vehicle.status
         decision = st.supervise(self, t, world, pose, status)
+        if prof is not None:
+            t0 = _lap(prof, "supervisor", t0)
         command = setpoint = goal = None
         if self.phase == "flying" and decision == "land":
             if not self._landing:
@@ -430,6 +440,8 @@ class DroneLoop:
                         command = self.program(t, pose, world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0)))
                     else:
                         setpoint, accel, goal = self._navigate(t, world)
+                        if prof is not None:
+                            t0 = time.perf_counter_ns()  # _navigate timed its own phases
                         est = self.estimator.step(t, self.last_command, seen)
                         if goal is not None:
                             # the aim from where the drone is (and will be when the command
@@ -452,12 +464,16 @@ class DroneLoop:
                 if self.estimator is not None:
                     self.estimator.step(t, command, pose)
             command = self._with_yaw(command)
+            if prof is not None:
+                t0 = _lap(prof, "estimator_controller", t0)
             try:
                 self.stream.send(self._wall_stamped(command))
             except Exception as exc:  # noqa: BLE001 - StreamStopped: the driver holds
                 if self.stream_fault is None:
                     self.stream_fault = str(exc)
                 command = None
+            if prof is not None:
+                t0 = _lap(prof, "encode_send", t0)
             self.last_command = command
             self._learn_response(command, pose)
             if setpoint is not None:
@@ -480,7 +496,11 @@ class DroneLoop:
             self.phase = "ground"
             self.estimator, self.nav_state, self.last_command = None, None, None
             st.event(self.name, "info", "landed and disarmed")
+        if prof is not None:
+            t0 = time.perf_counter_ns()
         self._publish(t, world, pose, status, setpoint, goal, command)
+        if prof is not None:
+            _lap(prof, "publish", t0)
 
     async def _restart_stream(self) -> None:
         """After the driver stopped the stream (a stall: it is holding), open a new one and
@@ -587,9 +607,14 @@ class DroneLoop:
         from groundstation.navigator import initial_state, navigate
         from groundstation.planner import goal_at
         from groundstation.navigator import walking_reserve
+        prof = self.profile
+        if prof is not None:
+            t0 = time.perf_counter_ns()
         walking = walking_reserve(world, st.actor_names(world), st.navigator_config)
         out = goal_at(self.transition, self._planned(t, world, self.transition.spec), t, self.camera,
                       st.planner_config, st.config.arena, hint=self.hint, walking=walking)
+        if prof is not None:
+            t0 = _lap(prof, "planner", t0)
         self.hint = getattr(out, "placement", None)
         self.progress = out.progress
         if out.warnings:
@@ -599,6 +624,8 @@ class DroneLoop:
             self.nav_state = initial_state(est.position, est.velocity, t)
         nav = navigate(self.nav_state, out.goal, world, t, st.navigator_config, st.config.arena, st.actor_radius,
                        actors=st.actor_names(world))
+        if prof is not None:
+            _lap(prof, "navigator", t0)
         self.nav_state = nav.state
         return nav.setpoint, nav.accel, out.goal
 
@@ -740,6 +767,13 @@ class DroneLoop:
         return dropped
 
 
+def _lap(prof: dict[str, int], key: str, t0: int) -> int:
+    """The timing hook's step: the nanoseconds since ``t0`` added under ``key``; now."""
+    t1 = time.perf_counter_ns()
+    prof[key] = prof.get(key, 0) + t1 - t0
+    return t1
+
+
 def _euler_enu(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
     """Roll, pitch (nose up +), yaw (CCW from +x) of q_ENU<-FLU, rad."""
     w, x, y, z = q
@@ -783,6 +817,10 @@ class Runtime:
         self.flightlog = FlightLog(log_path, meta or {}, t=clock.now()) if log_path else None
         self.tasks: list[asyncio.Task] = []
         self.mocap_frames = 0
+        #: an optional timing hook (benchmarks/bench_station.py): when a dict, the tracker's
+        #: nanoseconds are added under "tracker_update" (feed) and "tracker_state" (the
+        #: WorldState of each tick); None (the default): not timed
+        self.profile: dict[str, int] | None = None
         self.natnet: Any = None  # the NatNet client run_mocap reads (its counters: status, UI, flight log)
         self.vehicle_pose: set[str] = set()  # drones whose pose comes from their autopilot
         self._stopping = False
@@ -1042,7 +1080,13 @@ class Runtime:
 
     def feed(self, frame: PoseFrame) -> None:
         """A mocap frame whose ``t`` is already station time."""
-        self.tracker.update(frame)
+        prof = self.profile
+        if prof is None:
+            self.tracker.update(frame)
+        else:
+            t0 = time.perf_counter_ns()
+            self.tracker.update(frame)
+            _lap(prof, "tracker_update", t0)
         self.mocap_frames += 1
 
     async def run_mocap(self, url: str) -> None:
@@ -1166,7 +1210,14 @@ class Runtime:
                 missed = int(late // period)
                 next_t += missed * period
             try:
-                d.tick(next_t, self.world(next_t))
+                prof = self.profile
+                if prof is None:
+                    d.tick(next_t, self.world(next_t))
+                else:
+                    t0 = time.perf_counter_ns()
+                    world = self.world(next_t)
+                    _lap(prof, "tracker_state", t0)
+                    d.tick(next_t, world)
             except Exception as exc:  # noqa: BLE001 - a failing tick holds, it never kills the loop
                 self.event(d.name, "error", f"tick failed: {type(exc).__name__}: {exc}")
                 log.exception("tick failed")
