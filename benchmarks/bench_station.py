@@ -255,7 +255,7 @@ def markdown(rows: list[dict]) -> str:
     head = ("| drones | actors | ticks / expected | misses | lateness p99 ms | tick CPU ms/drone (mean, p99) "
             "| process CPU ms/drone-tick | station core | latency ms (median, p99) | tick→wire ms (median) "
             "| RSS MB | world core | flying |")
-    lines = [head, "|" + "---|" * head.count("|")[:-1] if False else "|" + "---|" * (head.count("|") - 1)]
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         if "error" in r:
             lines.append(f"| {r['drones']} | {r.get('actors', '')} | error: {r['error']} |")
