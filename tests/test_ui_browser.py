@@ -24,6 +24,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 CHROMIUM = shutil.which("chromium")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
@@ -102,12 +103,25 @@ def open_page(browser, url: str):
 
 
 def say(page, line: str) -> dict:
-    """Type a line into the interpreter, press Enter, return the reply the page shows."""
-    n = page.evaluate("gs.state.lastReply ? gs.state.lastReply.line + '#' + performance.now() : ''")
+    """Type a line into the interpreter, press Enter, return the reply the page shows.
+
+    The station clears the input when it takes a line: an input that still holds the line
+    after 10 s means the key press itself never reached the page's server (seen once in
+    about five full CI runs, right after Tab completions), and the operator's remedy is
+    the test's: Enter again. A line taken but not answered still fails."""
+    before = page.evaluate("gs.state.lastReplyAt || 0")
     page.fill("#gs-line", line)
     page.press("#gs-line", "Enter")  # the typed value travels with the key event (no pause needed)
-    page.wait_for_function("(n) => gs.state.lastReply && gs.state.lastReply.line === %s" % json.dumps(line)
-                           + " && (gs.state.lastReply.line + '#' !== n || true)", arg=n, timeout=30000)
+    answered = "(b) => gs.state.lastReply && (gs.state.lastReplyAt || 0) > b && gs.state.lastReply.line === %s" \
+        % json.dumps(line)
+    try:
+        page.wait_for_function(answered, arg=before, timeout=10000)
+    except PlaywrightTimeout:
+        if page.evaluate("document.getElementById('gs-line').value") != line:
+            raise  # taken (the input was cleared) and not answered: the station's fault
+        print(f"say({line!r}): the Enter key press was lost before the page's server; pressing it again")
+        page.press("#gs-line", "Enter")
+        page.wait_for_function(answered, arg=before, timeout=30000)
     return page.evaluate("gs.state.lastReply")
 
 
