@@ -174,10 +174,12 @@ def aim_error(camera: Camera, position: Vec3, orientation: Orientation, subjects
     ``position``: what the aim misses, whatever the cause (yaw lag, a body tilt the fixed
     mount passes on, a pitch the mount cannot take)."""
     want = look_at(camera, position, subjects, targets)
-    if want is None:
-        return None
-    w, have = want.basis()[1], orientation.basis()[1]
-    dot = sum(a * b for a, b in zip(w, have))
+    return None if want is None else axis_angle_deg(want, orientation)
+
+
+def axis_angle_deg(a: Orientation, b: Orientation) -> float:
+    """The angle (deg) between two orientations' optical axes."""
+    dot = sum(x * y for x, y in zip(a.basis()[1], b.basis()[1]))
     return math.degrees(math.acos(max(-1.0, min(1.0, dot))))
 
 
@@ -653,17 +655,15 @@ class DroneLoop:
             return self.gimbal_command[0]
         return self.last_goal.camera_pitch if self.last_goal is not None else None
 
-    def _point_gimbal(self, t: float, world: WorldState, pose: Pose, targets: Mapping[str, tuple[float, float]],
-                      goal: Any) -> None:
-        """Aim the gimbal at the :func:`look_at` of the shot's subjects from where the drone
-        really is (not the goal's pitch: the drone is rarely exactly at its goal): the pitch
+    def _point_gimbal(self, t: float, pose: Pose, want: Orientation | None, goal: Any) -> None:
+        """Aim the gimbal at ``want``, the :func:`look_at` of the shot's subjects from where the
+        drone and the subjects are now (not the goal's pitch: the drone is rarely exactly at
+        its goal; not a tick ahead: a gimbal turns within the tick, and a lead of one tick
+        made paper-2's 3-axis framing 0.004 -> 0.012): the pitch
         within the mount's range and, with a yaw axis, the yaw offset from the body's
         heading within its limit (it takes out the autopilot's yaw lag). Streamed
         (Vehicle.point_gimbal) while flying, when it changes by 0.05 deg or every 0.2 s."""
         mount = self.camera.mount
-        # from where the drone and the subjects are now: a gimbal turns within the tick (a
-        # lead of one tick for both made paper-2's 3-axis framing 0.004 -> 0.012)
-        want = look_at(self.camera, pose.position, world.bodies, targets) if targets else None
         if want is None:
             pitch = goal.camera_pitch if goal is not None else mount.clamp_pitch(0.0)
             yaw = 0.0
@@ -715,12 +715,13 @@ class DroneLoop:
                 targets = {n: tuple(point.screen_of(n)) for n in point.subjects}
             else:
                 targets = {s.name: tuple(s.screen) for s in self.spec.subjects}
+            want = look_at(self.camera, pose.position, world.bodies, targets)  # once: gimbal and aim error
             if not self.camera.mount.is_fixed:
-                self._point_gimbal(t, world, pose, targets, goal_now)
+                self._point_gimbal(t, pose, want, goal_now)
             position, orientation = self._camera_now(pose, status, goal_now)
             self.camera_seen = orientation
             err, inside, screen = framing_of(self.camera, position, orientation, world.bodies, targets)
-            aim_err = aim_error(self.camera, position, orientation, world.bodies, targets)
+            aim_err = None if want is None else axis_angle_deg(want, orientation)
             if goal_now is not None:
                 plan_err = framing_of(self.camera, goal_now.position, Orientation(goal_now.yaw, goal_now.camera_pitch),
                                       world.bodies, targets)[0]

@@ -262,13 +262,17 @@ class Autopilot:
             # the vehicle frame (no YAW_LOCK), NaN keeps an axis; no reply
             if self.cfg.gimbal and msg.target_component in (0, self.compid):
                 self.counters["gimbal_setpoints"] = self.counters.get("gimbal_setpoints", 0) + 1
-                pitch = msg.pitch if math.isfinite(msg.pitch) else self.gimbal_target[0]
-                yaw = msg.yaw if math.isfinite(msg.yaw) else self.gimbal_target[1]
-                self.gimbal_target = (_clamp(pitch, -math.pi / 2, math.radians(30.0)), frames.wrap_pi(yaw))
+                self._aim_gimbal(msg.pitch, msg.yaw)
             return []
         if name == "SET_GPS_GLOBAL_ORIGIN":
             return self.origin(msg)
         return []
+
+    def _aim_gimbal(self, pitch: float, yaw: float) -> None:
+        """The gimbal's new target (rad; yaw to the right, vehicle frame); NaN keeps an axis."""
+        pitch = pitch if math.isfinite(pitch) else self.gimbal_target[0]
+        yaw = yaw if math.isfinite(yaw) else self.gimbal_target[1]
+        self.gimbal_target = (_clamp(pitch, -math.pi / 2, math.radians(30.0)), frames.wrap_pi(yaw))
 
     def mocap(self, msg, now: float) -> list:
         """External position (NED): counted, the last kept as a world ENU pose."""
@@ -344,9 +348,7 @@ class Autopilot:
         if cmd == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return [self.ack(cmd, ACCEPTED, src), self.build(AUTOPILOT_VERSION)]
         if cmd == mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW and self.cfg.gimbal:
-            pitch = math.radians(p[0]) if math.isfinite(p[0]) else self.gimbal_target[0]
-            yaw = math.radians(p[1]) if math.isfinite(p[1]) else self.gimbal_target[1]
-            self.gimbal_target = (_clamp(pitch, -math.pi / 2, math.radians(30.0)), frames.wrap_pi(yaw))
+            self._aim_gimbal(math.radians(p[0]), math.radians(p[1]))
             return [self.ack(cmd, ACCEPTED, src), self.build(GIMBAL_STATUS)]
         if cmd in (mav.MAV_CMD_VIDEO_START_CAPTURE, mav.MAV_CMD_VIDEO_STOP_CAPTURE) and self.cfg.camera:
             if cmd == mav.MAV_CMD_VIDEO_START_CAPTURE:
