@@ -74,6 +74,7 @@ class NavigatorConfig:
     max_dt: float = 0.2
     actor_speed: float = 0.8
     escape_speed: float = 2.0
+    min_separation: float = 1.5
     obstacles: tuple[Box, ...] = ()
 
     @property
@@ -235,12 +236,18 @@ def walking_reserve(world: WorldState, actors: Collection[str], cfg: NavigatorCo
 
 
 def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius: float,
-             arena: ArenaConfig, cfg: NavigatorConfig, dt: float, speed: float | None = None) -> list[Barrier]:
+             arena: ArenaConfig, cfg: NavigatorConfig, dt: float, speed: float | None = None,
+             drones: Mapping[str, tuple[Vec3, Vec3]] | None = None) -> list[Barrier]:
     """Every barrier near ``position``: the geofence's six walls, each actor's sphere of
     ``radius`` + ``cfg.keep_out`` (moving with the actor's tracked velocity, grown by
-    :func:`actor_reserve`) and the static boxes. Far ones (more than a braking distance plus
+    :func:`actor_reserve`), each other drone's sphere of ``cfg.min_separation`` +
+    ``cfg.tracking_margin`` (``drones``: name -> (position, velocity), m and m/s, moving
+    with that velocity) and the static boxes. Far ones (more than a braking distance plus
     a tick away at ``speed``, m/s: the fastest this tick can fly, default ``escape_speed``)
-    are left out: none of them can bind (an acute wedge's tip is farther than its sides)."""
+    are left out: none of them can bind (an acute wedge's tip is farther than its sides).
+
+    Other drones get no reserve: each drone's navigator brakes for the others as they
+    move now, so between two drones the closing speed is limited by both (reciprocal)."""
     brake = cfg.brake_accel
     fastest = cfg.escape_speed if speed is None else min(cfg.escape_speed, speed)
     reach = fastest ** 2 / (2.0 * brake) + 2.0 * fastest * dt + 0.1
@@ -267,6 +274,14 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
             continue
         n = vec.scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
         out.append(Barrier(n, vec.dot(va, n) - _approach_limit(gap, brake, dt), gap, repr(name)))
+    for name, (p, vd) in (drones or {}).items():
+        d = vec.sub(position, p)
+        dist = vec.norm(d)
+        gap = dist - cfg.min_separation - cfg.tracking_margin
+        if gap > reach + 2.0 * vec.norm(vd) * dt + vec.norm(vd) * fastest / brake:
+            continue
+        n = vec.scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
+        out.append(Barrier(n, vec.dot(vd, n) - _approach_limit(gap, brake, dt), gap, f"drone {name}"))
     for k, box in enumerate(cfg.obstacles):
         closest = tuple(min(box.high[i], max(box.low[i], position[i])) for i in range(3))
         d = vec.sub(position, closest)  # type: ignore[arg-type]
@@ -408,12 +423,14 @@ def course_from(goal: CameraGoal, position: Vec3, world: WorldState) -> float:
 
 def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: float, cfg: NavigatorConfig,
              arena: ArenaConfig, actor_radius: float | None = None, *,
-             actors: Collection[str] | None = None) -> NavOutput:
+             actors: Collection[str] | None = None,
+             drones: Mapping[str, tuple[Vec3, Vec3]] | None = None) -> NavOutput:
     """One tick of the navigation loop at time ``t`` (s) towards ``goal``.
 
     ``actor_radius`` (m; default ``arena.actor_radius``) is kept, plus
     ``cfg.keep_out``, from every body named in ``actors`` (default: the goal's
-    subjects, ``goal.framing.subjects``; pass every actor's name). A tick at or before
+    subjects, ``goal.framing.subjects``; pass every actor's name); ``drones`` (name ->
+    (position, velocity)) are the other drones, kept ``cfg.min_separation`` away. A tick at or before
     ``state.t`` returns the state's own setpoint; a gap longer than ``cfg.max_dt`` is
     integrated as ``cfg.max_dt`` (with a warning).
     """
@@ -450,7 +467,7 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
 
     # 3. Avoid, with priority: project onto the barriers and the limits.
     # no velocity this tick can be faster than the present one plus max_accel x dt
-    found = barriers(x, world, names, radius, arena, cfg, dt, vec.norm(v) + cfg.max_accel * dt)
+    found = barriers(x, world, names, radius, arena, cfg, dt, vec.norm(v) + cfg.max_accel * dt, drones)
     v_new, met = safe_velocity(desired, v, found, cfg, dt)
     if not met and cfg.escape_speed > cfg.max_speed:
         # An actor walking at the drone faster than max_speed: flee up to escape_speed.

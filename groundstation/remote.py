@@ -3,7 +3,10 @@
 Keys (groundstation/telemetry.py): ``gs/<drone>/telemetry`` (one :class:`Telemetry` JSON
 per sample, at most ``rate_hz`` per drone), ``gs/<drone>/command`` (a UTF-8 line, or JSON
 ``{"id": ..., "line": ...}`` to have the reply carry the same ``id``), ``gs/<drone>/reply``
-(a :class:`Reply` JSON, plus ``id``), and ``gs/scene`` (a :class:`Scene` JSON, 2 Hz).
+(a :class:`Reply` JSON, plus ``id``), ``gs/scene/<station>`` (a :class:`Scene` JSON, 2 Hz,
+one per station process) and ``gs/<drone>/crew`` (groundstation/crew.py: where each drone
+is, for the other stations' separation). A station answers the commands of the drones it
+owns only, so several station processes share one zenoh fabric and one remote prompt.
 
 :class:`StationBridge` serves a running station on a session; :class:`RemoteStation` is
 the other end, a :class:`~groundstation.telemetry.Station` itself, so the same prompt
@@ -24,7 +27,14 @@ from typing import Any, Sequence
 from groundstation.clock import monotonic
 from groundstation.telemetry import (Reply, Scene, Telemetry, command_key, reply_key, telemetry_key)
 
-SCENE_KEY = "gs/scene"
+SCENE_KEY = "gs/scene/{station}"
+SCENE_ALL = "gs/scene/*"
+
+
+def scene_key(station: str) -> str:
+    """The zenoh key a station process's :class:`Scene` is published on (``station``
+    reduced to the characters a key chunk may hold)."""
+    return SCENE_KEY.format(station="".join(c if c.isalnum() or c in "-_.+" else "_" for c in station) or "station")
 
 
 def _drone_of(key: str) -> str:
@@ -42,7 +52,7 @@ class StationBridge:
         self.scene_period = 1.0 / scene_hz
         self._last: dict[str, float] = {}
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._sub: Any = None
+        self._subs: list[Any] = []
         self._task: asyncio.Task | None = None
         self.published = 0
         self.commands = 0
@@ -50,15 +60,16 @@ class StationBridge:
     def start(self) -> None:
         self._loop = asyncio.get_running_loop()
         self.station.listeners.append(self._on_tick)
-        self._sub = self.session.declare_subscriber("gs/*/command", self._on_command)
+        # its own drones' commands only: another station process answers for its drones
+        self._subs = [self.session.declare_subscriber(command_key(d), self._on_command) for d in self.station.drones]
         self._task = self._loop.create_task(self._scene_loop())
 
     def close(self) -> None:
         if self._on_tick in self.station.listeners:
             self.station.listeners.remove(self._on_tick)
-        if self._sub is not None:
-            self._sub.undeclare()
-            self._sub = None
+        for sub in self._subs:
+            sub.undeclare()
+        self._subs = []
         if self._task is not None:
             self._task.cancel()
 
@@ -73,7 +84,8 @@ class StationBridge:
     async def _scene_loop(self) -> None:
         while True:
             try:
-                self.session.put(SCENE_KEY, json.dumps(self.station.scene().to_dict()).encode())
+                self.session.put(scene_key(getattr(self.station, "station_name", "station")),
+                                 json.dumps(self.station.scene().to_dict()).encode())
             except Exception:  # noqa: BLE001 - a viewer's picture never stops the station
                 pass
             await asyncio.sleep(self.scene_period)
@@ -112,7 +124,7 @@ class RemoteStation:
         self.session = session
         self.timeout = timeout
         self._tel: dict[str, Telemetry] = {}
-        self._scene: Scene | None = None
+        self._scenes: dict[str, dict] = {}
         self._waiting: dict[str, asyncio.Future] = {}
         self._ids = itertools.count(1)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -124,7 +136,7 @@ class RemoteStation:
         self._loop = asyncio.get_running_loop()
         self._subs = [self.session.declare_subscriber("gs/*/telemetry", self._on_telemetry),
                       self.session.declare_subscriber("gs/*/reply", self._on_reply),
-                      self.session.declare_subscriber(SCENE_KEY, self._on_scene)]
+                      self.session.declare_subscriber(SCENE_ALL, self._on_scene)]
 
     def close(self) -> None:
         for s in self._subs:
@@ -169,7 +181,8 @@ class RemoteStation:
             d = json.loads(sample.payload.to_bytes())
         except ValueError:
             return
-        self._hand(setattr, self, "_scene", d)
+        if isinstance(d, dict):
+            self._hand(self._scenes.__setitem__, str(sample.key_expr), d)
 
     # -- Station ---------------------------------------------------------------
 
@@ -179,8 +192,13 @@ class RemoteStation:
 
     @property
     def actors(self) -> Sequence[str]:
-        scene = self._scene
+        scene = self.scene()
         return sorted(scene.get("actors", {})) if isinstance(scene, dict) else []
+
+    @property
+    def stations(self) -> Sequence[str]:
+        """The station processes heard (their scene keys' last chunk)."""
+        return sorted(k.rsplit("/", 1)[-1] for k in self._scenes)
 
     @property
     def selected(self) -> str:
@@ -190,7 +208,15 @@ class RemoteStation:
         return self._tel.get(drone)
 
     def scene(self) -> Any:
-        return self._scene
+        """Every station's scene in one (a dict as :meth:`Scene.to_dict` gives): the
+        actors as the latest one has them, every station's cameras and paths."""
+        if not self._scenes:
+            return None
+        scenes = sorted(self._scenes.values(), key=lambda d: d.get("t") or 0.0)
+        merged = dict(scenes[-1])
+        merged["cameras"] = [c for d in scenes for c in d.get("cameras", ())]
+        merged["paths"] = {k: v for d in scenes for k, v in (d.get("paths") or {}).items()}
+        return merged
 
     async def execute(self, line: str, drone: str | None = None) -> Reply:
         """Send ``line`` to ``drone`` (default: the selected one) and wait for its reply."""
@@ -202,6 +228,14 @@ class RemoteStation:
                 return Reply(False, f"unknown drone {name!r} (known: {', '.join(self.drones) or 'none yet'})", target, line)
             self._selected = name
             return Reply(True, "selected", name, line)  # shown as "D2: selected"
+        head, colon, rest = text.partition(":")
+        if colon and head.strip() and " " not in head.strip():
+            # "D3: land": D3's own command key, whichever station process owns D3
+            name = head.strip()
+            if name not in self._tel:
+                return Reply(False, f"unknown drone {name!r} (heard: {', '.join(self.drones) or 'none yet'})",
+                             name, line)
+            target, text = name, rest.strip()
         if not target:
             return Reply(False, "no drone heard yet (is the station publishing telemetry?)", "", line)
         ident = str(next(self._ids))

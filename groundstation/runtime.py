@@ -22,6 +22,8 @@ import asyncio
 import gc
 import logging
 import math
+import os
+import socket
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -625,7 +627,7 @@ class DroneLoop:
             est = self.estimator.state()
             self.nav_state = initial_state(est.position, est.velocity, t)
         nav = navigate(self.nav_state, out.goal, world, t, st.navigator_config, st.config.arena, st.actor_radius,
-                       actors=st.actor_names(world))
+                       actors=st.actor_names(world), drones=st.other_drones(self.name, world, t))
         if prof is not None:
             _lap(prof, "navigator", t0)
         self.nav_state = nav.state
@@ -827,6 +829,12 @@ class Runtime:
         self._stopping = False
         self._zenoh: Any = None
         self._bridges: list[Any] = []
+        from groundstation.crew import CrewBoard
+        #: the other station processes' drones, heard over zenoh (groundstation/crew.py)
+        self.crew = CrewBoard()
+        self.crew_link: Any = None
+        #: this process's name among the crew's stations (fly --station-name)
+        self.station_name = "station"
 
     # -- Station ------------------------------------------------------------------
 
@@ -847,10 +855,39 @@ class Runtime:
         return loop.telemetry if loop else None
 
     def actor_names(self, world: WorldState) -> list[str]:
+        """The actors: station.toml's list, else every body that is no drone's (of this
+        process, of station.toml, or heard from another station's crew)."""
         if self.cfg.actors:
             return list(self.cfg.actors)
-        bodies = {d.cfg.body for d in self.drone_loops.values()}
+        bodies = {d.cfg.body for d in self.drone_loops.values()} | {d.body for d in self.cfg.drones}
+        if self.crew.states:
+            bodies |= self.crew.bodies()
         return sorted(n for n in world.bodies if n not in bodies)
+
+    def other_drones(self, me: str, world: WorldState, t: float) -> dict[str, tuple[Vec3, Vec3]]:
+        """Every drone but ``me`` as the navigator keeps ``min_separation`` from it: name ->
+        (position m, velocity m/s): this process's drones where the mocap (or their
+        estimator) has them, moving at their navigator's planned velocity; the crew's from
+        groundstation/crew.py :func:`~groundstation.crew.others`."""
+        own: dict[str, tuple[Vec3, Vec3]] = {}
+        for name, d in self.drone_loops.items():
+            if name == me:
+                continue
+            pose = world.bodies.get(d.cfg.body)
+            if pose is None:
+                if d.estimator is None:
+                    continue
+                est = d.estimator.state()
+                own[name] = (est.position, est.velocity)
+                continue
+            v = d.nav_state.velocity if d.nav_state is not None else world.velocities.get(d.cfg.body, (0.0, 0.0, 0.0))
+            own[name] = (pose.position, v)
+        if not self.crew.states:
+            return own
+        from groundstation.crew import others
+        bodies = {s.body: (world.bodies[s.body].position, world.velocities.get(s.body, (0.0, 0.0, 0.0)))
+                  for _, s in self.crew.states.values() if s.body in world.bodies}
+        return others(me, own, bodies, self.crew.fresh(t, exclude=self.drone_loops))
 
     def scene(self) -> Scene:
         t = self.clock.now()
@@ -1065,8 +1102,26 @@ class Runtime:
                 "target_screen": {k: list(v) for k, v in tel.target_screen.items()}, "safety": tel.safety, "mode": tel.mode,
                 "armed": tel.armed, "battery": tel.battery, "shot": tel.shot, "progress": tel.shot_progress,
                 "lateness": d.stats.lateness[-1] if d.stats.lateness else 0.0})
+        if self.crew_link is not None:
+            self.publish_crew(d, tel.t, world, pose, setpoint)
         for fn in self.listeners:
             fn(tel)
+
+    def publish_crew(self, d: DroneLoop, t: float, world: WorldState, pose: Pose | None,
+                     setpoint: NavSetpoint | None) -> None:
+        """``d``'s :class:`~groundstation.crew.CrewState` for the other station processes."""
+        from groundstation.crew import CrewState
+        if pose is not None:
+            position = pose.position
+        elif d.estimator is not None:
+            position = d.estimator.state().position
+        else:
+            return  # nowhere known: nothing to say
+        velocity = d.nav_state.velocity if d.nav_state is not None else \
+            world.velocities.get(d.cfg.body, (0.0, 0.0, 0.0))
+        self.crew_link.publish(CrewState(d.name, self.station_name, d.cfg.body, tuple(position), tuple(velocity),
+                                         tuple(setpoint.p) if setpoint is not None else None, d.phase,
+                                         time.time()))
 
     # -- mocap --------------------------------------------------------------------
 
@@ -1163,6 +1218,17 @@ class Runtime:
         self._bridges.append(bridge)
         self.event(None, "info", "telemetry on zenoh gs/<drone>/telemetry; commands on gs/<drone>/command")
         return bridge
+
+    def serve_crew(self, session: Any = None) -> Any:
+        """Share this process's drones with the other stations on zenoh, and keep clear of
+        theirs (``gs/<drone>/crew``, groundstation/crew.py)."""
+        from groundstation.crew import CrewLink
+        link = CrewLink(session if session is not None else self.zenoh_session(), self.crew, self.drone_loops,
+                        self.clock.now)
+        link.start()
+        self.crew_link = link
+        self._bridges.append(link)
+        return link
 
     async def run_vehicle_poses(self, d: DroneLoop) -> None:
         """``--drone-pose vehicle``: the drone's pose from its autopilot's own estimate
@@ -1286,7 +1352,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run this script, then stay at the prompt (without a terminal: then stop, or with "
                              "--ui stay until SIGINT/SIGTERM)")
     parser.add_argument("--zenoh", action="store_true",
-                        help="also publish telemetry and take commands on zenoh (station.toml telemetry_zenoh)")
+                        help="also publish telemetry and take commands on zenoh (station.toml telemetry_zenoh), "
+                             "and share the drones' positions with other station processes (gs/<drone>/crew)")
+    parser.add_argument("--drones", default=None, metavar="D1,D2",
+                        help="fly only these drones of station.toml; the others are another station process's "
+                             "(their bodies are not actors; with --zenoh this process keeps clear of them)")
+    parser.add_argument("--station-name", default=None, metavar="NAME",
+                        help="this process's name among the stations on zenoh (default: HOST-PID)")
     try:
         from groundstation.ui import add_ui_arguments
         add_ui_arguments(parser)
@@ -1294,16 +1366,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         pass
 
 
-def vehicle_urls(cfg: StationConfig, given: Sequence[str]) -> dict[str, str]:
-    """Drone name -> URL from ``--vehicle`` (``NAME=URL`` or in order) over station.toml."""
-    urls = {d.name: d.vehicle for d in cfg.drones}
-    order = [d.name for d in cfg.drones]
+def owned_drones(cfg: StationConfig, drones: str | None) -> tuple[str, ...]:
+    """The drones this process flies: ``--drones D1,D2`` (names of station.toml), else all."""
+    known = [d.name for d in cfg.drones]
+    if drones is None:
+        return tuple(known)
+    names = tuple(n.strip() for n in drones.split(",") if n.strip())
+    if not names:
+        raise ConfigError(f"--drones {drones!r}: no drone named (e.g. --drones D1,D2)")
+    for n in names:
+        if n not in known:
+            raise ConfigError(f"--drones {drones!r}: no drone {n!r} in station.toml (known: {', '.join(known)})")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--drones {drones!r}: a drone named twice")
+    return names
+
+
+def vehicle_urls(cfg: StationConfig, given: Sequence[str], owned: Sequence[str] | None = None) -> dict[str, str]:
+    """Drone name -> URL from ``--vehicle`` (``NAME=URL`` or in order) over station.toml,
+    for the ``owned`` drones (default all; in order means in the order of the owned ones)."""
+    keep = set(owned) if owned is not None else {d.name for d in cfg.drones}
+    urls = {d.name: d.vehicle for d in cfg.drones if d.name in keep}
+    order = [d.name for d in cfg.drones if d.name in keep]
     i = 0
     for g in given:
         name, eq, url = g.partition("=")
         if eq and ":" not in name:
             if name not in urls:
-                raise ConfigError(f"--vehicle {g!r}: no drone {name!r} in station.toml (known: {', '.join(order)})")
+                raise ConfigError(f"--vehicle {g!r}: no drone {name!r} in station.toml" + (
+                    " flown by this process (--drones)" if owned is not None else "") + f" (known: {', '.join(order)})")
             urls[name] = url
         else:
             if i >= len(order):
@@ -1399,7 +1490,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = load_station_config(args.config)
         config = load_config(args.config)
-        urls = vehicle_urls(cfg, args.vehicle)
+        owned = owned_drones(cfg, getattr(args, "drones", None))
+        urls = vehicle_urls(cfg, args.vehicle, owned)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -1410,13 +1502,13 @@ def run(args: argparse.Namespace) -> int:
         return 2
     from groundstation.operator import stdin_is_terminal
     tty = stdin_is_terminal()
-    if not tty and ui_opts is None and not args.script:
-        print("error: no terminal on stdin for the prompt: give --script FILE (runs it, then stops) or --ui "
-              "(commands through the web page)", file=sys.stderr)
+    zenoh_on = bool(args.zenoh or cfg.telemetry_zenoh)
+    if not tty and ui_opts is None and not args.script and not zenoh_on:
+        print("error: no terminal on stdin for the prompt: give --script FILE (runs it, then stops), --ui "
+              "(commands through the web page) or --zenoh (commands on gs/<drone>/command)", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log_path = Path(args.log) if args.log else default_log_path(cfg, "fly")
-    zenoh_on = bool(args.zenoh or cfg.telemetry_zenoh)
 
     async def main() -> int:
         import signal
@@ -1426,9 +1518,11 @@ def run(args: argparse.Namespace) -> int:
                                    meta={"command": "fly", "vehicles": urls, "mocap": args.mocap})
         if args.drone_pose == "vehicle":
             rt.vehicle_pose = set(rt.drone_loops)
+        rt.station_name = args.station_name or f"{socket.gethostname()}-{os.getpid()}"
         mocap = asyncio.get_running_loop().create_task(rt.run_mocap(args.mocap))
         if zenoh_on:
             rt.serve_zenoh()
+            rt.serve_crew()
         await rt.start()
         ui = None
         if ui_opts is not None:
@@ -1440,7 +1534,8 @@ def run(args: argparse.Namespace) -> int:
                     print(headless_note(url, zenoh_on, "until SIGINT or SIGTERM"), flush=True)
             ui = asyncio.get_running_loop().create_task(serve_ui(rt, **ui_opts, on_ready=ready))
         elif not tty:
-            print(headless_note(None, zenoh_on, f"running {args.script}, then stopping"), flush=True)
+            then = "until SIGINT or SIGTERM" if zenoh_on else f"running {args.script}, then stopping"
+            print(headless_note(None, zenoh_on, then), flush=True)
 
         async def session() -> None:
             if args.script:
@@ -1452,6 +1547,8 @@ def run(args: argparse.Namespace) -> int:
                 await run_prompt(rt, history_file=log_path.parent / ".history", clock=clock)
             elif ui is not None:
                 await ui  # the web page is the operator's: until a signal (or the UI fails)
+            elif zenoh_on:
+                await asyncio.Event().wait()  # a remote prompt's (zenoh): until a signal
 
         work = asyncio.get_running_loop().create_task(session())
         # on a terminal Ctrl-C is the prompt's (a key); without one it stops the station too

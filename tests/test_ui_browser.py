@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 from contextlib import contextmanager
 from pathlib import Path
@@ -108,7 +109,11 @@ def say(page, line: str) -> dict:
     The station clears the input when it takes a line: an input that still holds the line
     after 10 s means the key press itself never reached the page's server (seen once in
     about five full CI runs, right after Tab completions), and the operator's remedy is
-    the test's: Enter again. A line taken but not answered still fails."""
+    the test's: Enter again. A page that NiceGUI rebuilt meanwhile (its connection lost
+    for longer than ``reconnect_timeout`` on a loaded machine) shows the server's last
+    reply again: that counts. A line taken and not answered fails, with what the server
+    says it answered last."""
+    page.evaluate("window.__gs_same_page = true")
     before = page.evaluate("gs.state.lastReplyAt || 0")
     page.fill("#gs-line", line)
     page.press("#gs-line", "Enter")  # the typed value travels with the key event (no pause needed)
@@ -117,10 +122,22 @@ def say(page, line: str) -> dict:
     try:
         page.wait_for_function(answered, arg=before, timeout=10000)
     except PlaywrightTimeout:
-        if page.evaluate("document.getElementById('gs-line').value") != line:
-            raise  # taken (the input was cleared) and not answered: the station's fault
-        print(f"say({line!r}): the Enter key press was lost before the page's server; pressing it again")
-        page.press("#gs-line", "Enter")
+        same = page.evaluate("window.__gs_same_page === true")
+        value = page.evaluate("document.getElementById('gs-line').value")
+        u = urllib.parse.urlsplit(page.url)
+        try:
+            with urllib.request.urlopen(f"{u.scheme}://{u.netloc}/api/state" + (f"?{u.query}" if u.query else ""),
+                                        timeout=5) as r:
+                server = json.load(r).get("last_reply")
+        except (OSError, ValueError) as e:
+            server = f"(/api/state: {e})"
+        print(f"say({line!r}): no reply in 10 s; same page {same}, input {value!r}, server's last reply {server}")
+        if same and value == line:
+            print(f"say({line!r}): the Enter key press was lost before the page's server; pressing it again")
+            page.press("#gs-line", "Enter")
+        elif same:
+            raise AssertionError(f"{line!r}: taken (the input was cleared) and not answered on the page; "
+                                 f"the server's last reply: {server}")
         page.wait_for_function(answered, arg=before, timeout=30000)
     return page.evaluate("gs.state.lastReply")
 
@@ -247,7 +264,7 @@ def test_five_drones_at_50_hz_stay_responsive(browser):
         frames = s["applied"] - t0_applied
         rate = page.evaluate("gs.rate(40)")
         page.fill("#gs-line", "D3: MS on B")
-        asked = page.evaluate("performance.now()")
+        asked = page.evaluate("Date.now()")
         page.press("#gs-line", "Enter")
         page.wait_for_function("gs.state.lastReply.line === 'D3: MS on B'", timeout=15000)
         round_trip = (page.evaluate("gs.state.lastReplyAt") - asked) / 1e3

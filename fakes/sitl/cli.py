@@ -21,6 +21,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of wind, noise and link loss")
     parser.add_argument("--sysid", type=int, default=1, help="MAVLink system id (SYSID_THISMAV)")
     parser.add_argument("--config", default=None, metavar="DIR", help="folder with a sitl.toml over the defaults")
+    parser.add_argument("--mocap-zenoh", default=None, metavar="BODY",
+                        help="be seen by the motion capture: publish the airframe's true pose as rigid body BODY "
+                             "on zenoh (mocap.toml [zenoh] of --config: <key_prefix>/BODY), as a mocap system "
+                             "would see the drone (several hosts sharing one world)")
+    parser.add_argument("--mocap-rate", type=float, default=120.0, metavar="HZ",
+                        help="poses per second for --mocap-zenoh (default 120)")
+
+
+async def _be_seen(sitl, body: str, rate_hz: float, config_dir: str | None) -> None:
+    """Publish the airframe's truth as mocap rigid body ``body`` until cancelled: what an
+    OptiTrack would report of the real drone, stamped on this host's monotonic clock."""
+    import time
+
+    from groundstation.mocap.zenoh import PosePublisher, load_zenoh_config, open_session
+    from groundstation.types import Pose
+
+    cfg = load_zenoh_config(config_dir)
+    session = open_session(cfg)
+    try:
+        with PosePublisher(session, prefix=cfg.key_prefix) as pub:
+            period = 1.0 / rate_hz
+            next_t = time.monotonic()
+            while True:
+                truth = sitl.truth()
+                pub.put(body, Pose(time.monotonic(), truth.position, truth.orientation))
+                next_t += period
+                await asyncio.sleep(max(0.0, next_t - time.monotonic()))
+    finally:
+        session.close()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,13 +69,21 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
+    if args.mocap_rate <= 0:
+        print(f"error: --mocap-rate must be positive, got {args.mocap_rate}", file=sys.stderr)
+        return 2
+
     async def main() -> None:
         await sitl.start()
         outs = "".join(f", sending to udp:{h}:{p}" for h, p in sitl.outs)
+        seen = f", seen by the mocap as {args.mocap_zenoh!r} on zenoh" if args.mocap_zenoh else ""
         print(f"SITL {args.autopilot} sysid {args.sysid} listening on tcp:127.0.0.1:{sitl.port}{outs}"
-              f" (speedup {args.speedup:g})", flush=True)
+              f" (speedup {args.speedup:g}){seen}", flush=True)
         try:
-            await asyncio.Event().wait()
+            if args.mocap_zenoh:
+                await _be_seen(sitl, args.mocap_zenoh, args.mocap_rate, args.config)
+            else:
+                await asyncio.Event().wait()
         finally:
             await sitl.stop()
 

@@ -16,6 +16,7 @@ import json
 import math
 import socket
 import tempfile
+import time
 from http.cookies import SimpleCookie
 from importlib import resources
 from pathlib import Path
@@ -210,7 +211,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         last_message.text = shown
         last_message.classes(replace="text-green-800" if r.ok else "text-red-700")
         payload = {"ok": r.ok, "message": r.message, "drone": r.drone, "shown": shown,
-                   "warnings": list(r.warnings), "line": r.line}
+                   "warnings": list(r.warnings), "line": r.line, "at": round(time.time() * 1000.0, 1)}
         shared["last_reply"] = payload
         ui.run_javascript(f"gs.reply({json.dumps(payload)})")
 
@@ -365,6 +366,9 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
     ids["preview"] = preview.id
     ids["overview"] = overview.id
     ui.run_javascript(f"gs.init({json.dumps(ids)})")
+    if shared.get("last_reply"):  # a page (re)built after a reply: it shows that reply too
+        last_message.text = shared["last_reply"]["shown"]
+        ui.run_javascript(f"gs.reply({json.dumps(shared['last_reply'])})")
 
     def tick() -> None:
         frame = pump.next_frame()

@@ -10,7 +10,8 @@ window.gs = window.gs || {};
     applyTimes: [],     // performance.now() of the last 200 frames
     frame: null,        // the last frame applied
     projected: {},      // actor -> [x, y] screen units, from the preview's own three.js camera
-    lastReply: null,    // the interpreter's last reply {ok, message, warnings, line}
+    lastReply: null,    // the interpreter's last reply {ok, message, warnings, line, at}
+    lastReplyAt: 0,     // its r.at: ms since the epoch (Date.now), the same on a rebuilt page
     previewCamera: null,
     errors: [],
   };
@@ -252,9 +253,11 @@ window.gs = window.gs || {};
     }
   };
 
+  // ``r.at``: when the server answered (ms since the epoch); a page rebuilt after a lost
+  // connection gets the last reply again with its original stamp.
   gs.reply = function (r) {
     gs.state.lastReply = r;
-    gs.state.lastReplyAt = performance.now();
+    gs.state.lastReplyAt = r.at || Date.now();
   };
 
   // Measured display rate (frames per second) over the last ``n`` frames.
