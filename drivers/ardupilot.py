@@ -33,6 +33,8 @@ CHECKS = {
                      "target before levelling (s); shorter is safer, above the stream period"),
     "FS_GCS_TIMEOUT": (lambda v: 1.0 <= v <= 5.0, "GCS heartbeat loss before the GCS failsafe (s); "
                        "long values leave a lost vehicle flying"),
+    "FS_GCS_ENABLE": (lambda v: int(v) != 0, "the GCS failsafe: 0 leaves a drone whose station died levelled "
+                      "and drifting at its height (GUID_TIMEOUT only levels it); 5 (always land) indoors"),
     "EK3_SRC1_POSXY": (lambda v: int(v) == 6, "6 = ExternalNav: the mocap gives position"),
     "EK3_SRC1_POSZ": (lambda v: int(v) in (1, 6), "1 baro or 6 ExternalNav"),
     "EK3_SRC1_YAW": (lambda v: int(v) in (1, 6), "6 = ExternalNav (mocap yaw; the compass is "
@@ -60,6 +62,11 @@ def mode_matches(name: str, custom_mode: int) -> bool:
     return MODE_NUMBERS.get(name.upper()) == custom_mode
 
 
+#: FS_GCS_ENABLE -> what ArduCopter does when the GCS heartbeat stops (Copter 4.x)
+GCS_FAILSAFE_ACTIONS = {0: "nothing (disabled)", 1: "RTL", 2: "RTL (continue a mission)", 3: "SmartRTL or RTL",
+                        4: "SmartRTL or Land", 5: "Land", 6: "Auto DO_LAND_START or RTL"}
+
+
 def speed_m_s(value: float) -> float:
     """WPNAV_SPEED_UP/DN are cm/s on ArduCopter; a value below 20 is taken as m/s already."""
     return value / 100.0 if value > 20.0 else value
@@ -75,6 +82,7 @@ class ArduPilotDialect:
     thrust_is_thrust: bool = False  # GUID_OPTIONS bit 3
     guid_timeout: float = 3.0  # s
     hover_thrust: float = 0.5  # MOT_THST_HOVER, for the hold when thrust is thrust
+    gcs_failsafe: int | None = None  # FS_GCS_ENABLE as read (None: not read)
     attitude_mode: str = "GUIDED_NOGPS"
     mocap: str = "ATT_POS_MOCAP"
     hold_mode: str = "LOITER"

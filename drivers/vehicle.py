@@ -181,7 +181,8 @@ class Vehicle:
                                         ("GUID_TIMEOUT", "guid_timeout", float),
                                         ("WPNAV_SPEED_UP", "speed_up", ardupilot.speed_m_s),
                                         ("WPNAV_SPEED_DN", "speed_dn", ardupilot.speed_m_s),
-                                        ("MOT_THST_HOVER", "hover_thrust", float)):
+                                        ("MOT_THST_HOVER", "hover_thrust", float),
+                                        ("FS_GCS_ENABLE", "gcs_failsafe", lambda v: int(v))):
                 try:
                     setattr(d, attr, convert(await self.get_param(name)))
                 except ParamError as exc:

@@ -130,21 +130,32 @@ class CrewBoard:
 
 
 def others(me: str, own: Mapping[str, tuple[Vec3, Vec3]], bodies: Mapping[str, tuple[Vec3, Vec3]],
-           crew: Mapping[str, tuple[float, CrewState]]) -> dict[str, tuple[Vec3, Vec3]]:
+           crew: Mapping[str, tuple[float, CrewState]],
+           known: Mapping[str, str] | None = None) -> dict[str, tuple[Vec3, Vec3]]:
     """Every drone but ``me`` as the navigator keeps clear of it: name -> (position m,
-    velocity m/s). ``own``: this station's other drones (already position and planned
-    velocity); ``bodies``: mocap body -> (position, tracked velocity) of the world; ``crew``
-    (:meth:`CrewBoard.fresh`): another station's drone is where the mocap sees its body,
-    moving at the velocity its station plans, else where its station last said,
-    extrapolated over the state's age."""
+    velocity m/s).
+
+    ``own``: this station's other drones (already position and planned velocity);
+    ``bodies``: mocap body -> (position, tracked velocity) of the bodies the world sees now;
+    ``crew`` (:meth:`CrewBoard.fresh`): the other stations' drones heard lately;
+    ``known``: drone -> mocap body of every drone known by name (station.toml's, and every
+    crew drone ever heard). A drone the mocap sees is where the mocap has it, moving at the
+    velocity its station plans when heard lately, else at its tracked velocity (a station
+    that went silent leaves a drone in the air: still a drone to keep clear of); one the
+    mocap does not see is where its station last said, extrapolated over the state's age."""
     out = {n: pv for n, pv in own.items() if n != me}
-    for name, (age, s) in crew.items():
+    names = dict(known or {})
+    for name, (_, s) in crew.items():
+        names.setdefault(name, s.body)
+    for name, body in names.items():
         if name == me or name in out:
             continue
-        seen = bodies.get(s.body)
+        heard = crew.get(name)
+        seen = bodies.get(body)
         if seen is not None:
-            out[name] = (seen[0], s.velocity)
-        else:
+            out[name] = (seen[0], heard[1].velocity if heard is not None else seen[1])
+        elif heard is not None:
+            age, s = heard
             p = tuple(s.position[i] + s.velocity[i] * age for i in range(3))
             out[name] = (p, s.velocity)  # type: ignore[assignment]
     return out

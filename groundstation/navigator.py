@@ -247,7 +247,8 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
     are left out: none of them can bind (an acute wedge's tip is farther than its sides).
 
     Other drones get no reserve: each drone's navigator brakes for the others as they
-    move now, so between two drones the closing speed is limited by both (reciprocal)."""
+    move now, so between two drones the closing speed is limited by both (reciprocal);
+    only an other drone's approach counts (one that moves away is not followed)."""
     brake = cfg.brake_accel
     fastest = cfg.escape_speed if speed is None else min(cfg.escape_speed, speed)
     reach = fastest ** 2 / (2.0 * brake) + 2.0 * fastest * dt + 0.1
@@ -281,7 +282,9 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
         if gap > reach + 2.0 * vec.norm(vd) * dt + vec.norm(vd) * fastest / brake:
             continue
         n = vec.scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
-        out.append(Barrier(n, vec.dot(vd, n) - _approach_limit(gap, brake, dt), gap, f"drone {name}"))
+        # only its approach counts: a drone that moves away (braking for us) is not
+        # followed, or two drones chase each other off their shots
+        out.append(Barrier(n, max(vec.dot(vd, n), 0.0) - _approach_limit(gap, brake, dt), gap, f"drone {name}"))
     for k, box in enumerate(cfg.obstacles):
         closest = tuple(min(box.high[i], max(box.low[i], position[i])) for i in range(3))
         d = vec.sub(position, closest)  # type: ignore[arg-type]

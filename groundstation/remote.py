@@ -131,6 +131,8 @@ class RemoteStation:
         self._subs: list[Any] = []
         self._selected = ""
         self.listeners: list = []
+        #: telemetry samples heard per drone
+        self.heard: dict[str, int] = {}
 
     def start(self) -> None:
         self._loop = asyncio.get_running_loop()
@@ -158,6 +160,7 @@ class RemoteStation:
 
     def _store(self, tel: Telemetry) -> None:
         self._tel[tel.drone] = tel
+        self.heard[tel.drone] = self.heard.get(tel.drone, 0) + 1
         if not self._selected:
             self._selected = tel.drone
         for fn in self.listeners:
@@ -238,6 +241,9 @@ class RemoteStation:
             target, text = name, rest.strip()
         if not target:
             return Reply(False, "no drone heard yet (is the station publishing telemetry?)", "", line)
+        if target not in self._tel:
+            return Reply(False, f"unknown drone {target!r} (heard: {', '.join(self.drones) or 'none yet'})",
+                         target, line)
         ident = str(next(self._ids))
         fut = self._loop.create_future()
         self._waiting[ident] = fut
@@ -256,27 +262,90 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                         help="the station's zenoh endpoint, e.g. tcp/10.0.0.2:7447 (repeat; default: mocap.toml)")
     parser.add_argument("--config", default=None, metavar="DIR", help="a folder of TOML files over the defaults")
+    parser.add_argument("--script", default=None, metavar="FILE",
+                        help="play this script first (D3: lines go to D3 on whichever station owns it), then "
+                             "the prompt; without a terminal, keep listening until SIGINT or SIGTERM")
+    parser.add_argument("--timeout", type=float, default=90.0, metavar="S",
+                        help="how long a command waits for its reply (default 90 s: a take-off's reply waits "
+                             "for a booting autopilot's pre-arm checks, station.toml arm_wait)")
+    parser.add_argument("--wait-for", default=None, metavar="D1,D2",
+                        help="before the script, wait until these drones' telemetry is heard (at most 60 s)")
+
+
+def heard_lines(remote: "RemoteStation") -> list[str]:
+    """One line per drone heard: samples, and the last telemetry's mode, height and shot."""
+    out = []
+    for d in remote.drones:
+        tel = remote.telemetry(d)
+        z = f"{tel.position[2]:.2f} m" if tel is not None and tel.position is not None else "?"
+        out.append(f"heard {d}: {remote.heard.get(d, 0)} telemetry samples; last: mode {tel.mode or '?'}, "
+                   f"armed {tel.armed}, height {z}, shot {tel.shot or '-'}")
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
+    from pathlib import Path
     from groundstation.config import ConfigError
-    from groundstation.operator import run_prompt
+    from groundstation.operator import (LoopClock, ScriptError, _format_reply, read_script, run_prompt,
+                                        run_script, stdin_is_terminal)
     from groundstation.mocap.zenoh import load_zenoh_config, open_session
     try:
         cfg = load_zenoh_config(args.config)
-    except ConfigError as exc:
+        lines = read_script(args.script) if args.script else None
+    except (ConfigError, ScriptError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    wait_for = [d.strip() for d in (args.wait_for or "").split(",") if d.strip()]
+    if not args.timeout > 0:
+        print(f"error: --timeout must be positive, got {args.timeout}", file=sys.stderr)
+        return 2
     cfg = replace(cfg, listen=(), connect=tuple(args.connect) or cfg.listen)
+    tty = stdin_is_terminal()
+    if not tty and lines is None:
+        print("error: no terminal on stdin for the prompt: give --script FILE", file=sys.stderr)
+        return 2
 
     async def main() -> int:
+        import signal
+        from groundstation.runtime import cancel_on_signals
         session = open_session(cfg)
-        remote = RemoteStation(session)
+        remote = RemoteStation(session, timeout=args.timeout)
         remote.start()
+
+        async def work() -> None:
+            if wait_for:
+                for _ in range(600):
+                    if all(d in remote.drones for d in wait_for):
+                        break
+                    await asyncio.sleep(0.1)
+                missing = [d for d in wait_for if d not in remote.drones]
+                print(f"heard {', '.join(remote.drones) or 'no drone'}" +
+                      (f"; not heard in 60 s: {', '.join(missing)}" if missing else ""), flush=True)
+            if lines is not None:
+                def show(_sl, r: Reply) -> None:
+                    for text in _format_reply(r):
+                        print(text, flush=True)
+                done = await run_script(remote, lines, LoopClock(), show, source=str(Path(args.script)))
+                print(f"script {args.script} done: {len(done)} lines, {sum(not r.ok for r in done)} failed",
+                      flush=True)
+            if tty:
+                await run_prompt(remote)
+            else:
+                await asyncio.Event().wait()  # listening, until a signal
+
+        task = asyncio.get_running_loop().create_task(work())
+        restore = cancel_on_signals(task, (signal.SIGTERM,) if tty else (signal.SIGINT, signal.SIGTERM))
         try:
-            await run_prompt(remote)
+            try:
+                await task
+            except asyncio.CancelledError:
+                if restore() is None:
+                    raise
         finally:
+            restore()
+            for text in heard_lines(remote):
+                print(text, flush=True)
             remote.close()
             session.close()
         return 0

@@ -867,8 +867,9 @@ class Runtime:
     def other_drones(self, me: str, world: WorldState, t: float) -> dict[str, tuple[Vec3, Vec3]]:
         """Every drone but ``me`` as the navigator keeps ``min_separation`` from it: name ->
         (position m, velocity m/s): this process's drones where the mocap (or their
-        estimator) has them, moving at their navigator's planned velocity; the crew's from
-        groundstation/crew.py :func:`~groundstation.crew.others`."""
+        estimator) has them, moving at their navigator's planned velocity; every other
+        drone of station.toml or of the crew (another station's) as
+        groundstation/crew.py :func:`~groundstation.crew.others` has it."""
         own: dict[str, tuple[Vec3, Vec3]] = {}
         for name, d in self.drone_loops.items():
             if name == me:
@@ -882,12 +883,15 @@ class Runtime:
                 continue
             v = d.nav_state.velocity if d.nav_state is not None else world.velocities.get(d.cfg.body, (0.0, 0.0, 0.0))
             own[name] = (pose.position, v)
-        if not self.crew.states:
+        known = {d.name: d.body for d in self.cfg.drones if d.name not in self.drone_loops}
+        known.update({n: s.body for n, (_, s) in self.crew.states.items() if n not in self.drone_loops})
+        if not known:
             return own
         from groundstation.crew import others
-        bodies = {s.body: (world.bodies[s.body].position, world.velocities.get(s.body, (0.0, 0.0, 0.0)))
-                  for _, s in self.crew.states.values() if s.body in world.bodies}
-        return others(me, own, bodies, self.crew.fresh(t, exclude=self.drone_loops))
+        wanted = set(known.values())
+        bodies = {b: (p.position, world.velocities.get(b, (0.0, 0.0, 0.0))) for b, p in world.bodies.items()
+                  if b in wanted and b not in world.stale}
+        return others(me, own, bodies, self.crew.fresh(t, exclude=self.drone_loops), known)
 
     def scene(self) -> Scene:
         t = self.clock.now()
@@ -1120,7 +1124,7 @@ class Runtime:
         velocity = d.nav_state.velocity if d.nav_state is not None else \
             world.velocities.get(d.cfg.body, (0.0, 0.0, 0.0))
         self.crew_link.publish(CrewState(d.name, self.station_name, d.cfg.body, tuple(position), tuple(velocity),
-                                         tuple(setpoint.p) if setpoint is not None else None, d.phase,
+                                         tuple(setpoint.position) if setpoint is not None else None, d.phase,
                                          time.time()))
 
     # -- mocap --------------------------------------------------------------------
@@ -1420,6 +1424,10 @@ async def connect_station(cfg: StationConfig, config: Config, clock: Clock, urls
                                         tlog=_tlog_spec(rt, d.name))
         rt.add_drone(d, vehicle)
         rt.event(d.name, "info", f"connected to {vehicle.dialect.name} system {vehicle.sysid} on {urls[d.name]}")
+        if getattr(vehicle.dialect, "gcs_failsafe", None) == 0:
+            rt.event(d.name, "warning", "FS_GCS_ENABLE is 0: if this station stops (a crash, power, the network) "
+                                        "the drone only levels and drifts at its height; set FS_GCS_ENABLE 5 "
+                                        "(land) for indoor flight")
         recorder = getattr(vehicle.transport, "tlog", None)
         if recorder is not None and rt.flightlog is not None:  # where, and on what time (flightlog.py)
             rt.flightlog.append({"kind": "tlog", "t": clock.now(), "drone": d.name, "path": recorder.path.name,

@@ -450,12 +450,15 @@ def link_loss_failsafe(autopilot: str, params: Mapping[str, float] | None = None
     7.2a, 7.3, 7.3a), with its parameter values when known, else the documented defaults."""
     p = dict(params or {})
     if autopilot == "ardupilot":
+        from groundstation.drivers.ardupilot import GCS_FAILSAFE_ACTIONS  # the table's home: the dialect
         guid = p.get("GUID_TIMEOUT", 3.0)
         gcs = p.get("FS_GCS_TIMEOUT", 5.0)
         return (f"ArduPilot GUIDED_NOGPS: {guid:g} s (GUID_TIMEOUT) after the last attitude target it "
                 "levels at its current yaw with zero climb rate (holds altitude, not position: drifts); "
                 f"after {gcs:g} s (FS_GCS_TIMEOUT) without our heartbeat its GCS failsafe acts if "
-                "FS_GCS_ENABLE is set")
+                "FS_GCS_ENABLE is set" + (f" (FS_GCS_ENABLE {int(p['FS_GCS_ENABLE'])}: "
+                                          f"{GCS_FAILSAFE_ACTIONS.get(int(p['FS_GCS_ENABLE']), 'an unknown action')})"
+                                          if "FS_GCS_ENABLE" in p else ""))
     if autopilot == "px4":
         loss = p.get("COM_OF_LOSS_T", 1.0)
         act = int(p.get("COM_OBL_RC_ACT", 0))

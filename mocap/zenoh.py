@@ -111,6 +111,8 @@ class ZenohConfig:
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     key_prefix: str = "mocap"
+    #: s a ``client`` waits at open for its router (started later, rebooting); then it fails
+    connect_timeout_s: float = 30.0
 
     @staticmethod
     def from_table(table: dict, where: str = "mocap.toml: zenoh") -> "ZenohConfig":
@@ -132,7 +134,10 @@ class ZenohConfig:
         if not isinstance(prefix, str) or not prefix or prefix.startswith("/") or prefix.endswith("/") \
                 or any(c in prefix for c in "*$?#"):
             raise ConfigError(f"{where}.key_prefix: must be a key expression like 'mocap', got {prefix!r}")
-        return ZenohConfig(mode, lists["listen"], lists["connect"], ms, prefix)
+        timeout = table.get("connect_timeout_s", d.connect_timeout_s)
+        if not isinstance(timeout, (int, float)) or isinstance(timeout, bool) or not 0 <= timeout <= 3600:
+            raise ConfigError(f"{where}.connect_timeout_s: must be a number of seconds in 0..3600, got {timeout!r}")
+        return ZenohConfig(mode, lists["listen"], lists["connect"], ms, prefix, float(timeout))
 
 
 def load_zenoh_config(user_dir: str | Path | None = None) -> ZenohConfig:
@@ -148,6 +153,8 @@ def session_config(cfg: ZenohConfig) -> zenoh.Config:
     conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+    if cfg.mode == "client":  # keep trying the router this long at open (zenoh's default: once)
+        conf.insert_json5("connect/timeout_ms", json.dumps(int(cfg.connect_timeout_s * 1000)))
     return conf
 
 

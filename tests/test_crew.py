@@ -73,6 +73,16 @@ def test_others_prefers_the_mocap_and_extrapolates_a_state_it_cannot_see():
     assert out["D4"][0] == pytest.approx((0.1, 0.0, 1.0))  # unseen: said position + velocity x age
 
 
+def test_a_silent_stations_drone_the_mocap_still_sees_is_still_a_drone():
+    """A station that died leaves its drone in the air until the autopilot's failsafe lands
+    it: seen by the mocap, it is kept clear of at its tracked velocity; a drone of
+    station.toml never heard but seen is one too; one neither heard nor seen is not."""
+    known = {"D3": "drone3", "D5": "drone5", "D6": "drone6"}
+    seen = {"drone3": ((1.0, 1.0, 1.5), (0.0, 0.2, 0.0)), "drone5": ((2.0, 0.0, 1.0), (0.0, 0.0, 0.0))}
+    out = others("D1", {}, seen, {}, known)
+    assert out == {"D3": ((1.0, 1.0, 1.5), (0.0, 0.2, 0.0)), "D5": ((2.0, 0.0, 1.0), (0.0, 0.0, 0.0))}
+
+
 # --- separation -------------------------------------------------------------
 
 

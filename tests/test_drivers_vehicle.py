@@ -485,6 +485,8 @@ def test_bench_against_the_fake(autopilot, tmp_path):
     assert "round trip" in text and "median" in text and "p99" in text
     assert "telemetry rates (Hz): " in text and "ATTITUDE" in text
     assert "WRONG" in text  # the defaults are not what mocap flight wants
+    if autopilot == "ardupilot":  # a drone whose station dies must not fly on by itself
+        assert any("FS_GCS_ENABLE" in line and "WRONG" in line for line in text.splitlines()), text
     assert "sent roll +5.0" in text and "disarmed" in text, text
     echoes = [line for line in text.splitlines() if "sent roll" in line]
     assert len(echoes) == 4 and all(line.endswith("deg: ok") for line in echoes), text

@@ -471,6 +471,9 @@ def _serve_main(argv: list[str]) -> int:
     p.add_argument("--token", default=None)
     p.add_argument("--host", default="127.0.0.1")
     a = p.parse_args(argv)
+    import logging
+    logging.basicConfig(format="%(asctime)s %(name)s %(message)s")
+    logging.getLogger("groundstation.ui").setLevel(logging.DEBUG)  # what the page's server took and answered
     from groundstation.ui import serve_ui
 
     async def main():

@@ -929,7 +929,10 @@ class ArduCopter(Autopilot):
                 and self.t - self.last_gcs_heartbeat > self.p("FS_GCS_TIMEOUT")):
             self.gcs_failsafe = True
             out.append(self.say("GCS Failsafe On", mav.MAV_SEVERITY_CRITICAL))
-            self._enter_mode(6 if self.position_ok() else 9)
+            # FS_GCS_ENABLE 5 (and 4 without SmartRTL's path) lands; the RTL ones need a
+            # position estimate, else they land too (as on the real one)
+            rtl = int(self.p("FS_GCS_ENABLE")) in (1, 2, 3, 6) and self.position_ok()
+            self._enter_mode(6 if rtl else 9)
 
     def build_extra(self, mid: int, m: QuadState, t_ms: int):
         if mid == EKF_STATUS_REPORT:

@@ -13,6 +13,7 @@ import argparse
 import asyncio
 import hmac
 import json
+import logging
 import math
 import socket
 import tempfile
@@ -34,6 +35,8 @@ from groundstation.ui.view import (
     frustum_local,
     is_loopback,
 )
+
+log = logging.getLogger("groundstation.ui")
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
@@ -213,9 +216,11 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         payload = {"ok": r.ok, "message": r.message, "drone": r.drone, "shown": shown,
                    "warnings": list(r.warnings), "line": r.line, "at": round(time.time() * 1000.0, 1)}
         shared["last_reply"] = payload
+        log.debug("answered: %r", r.line)
         ui.run_javascript(f"gs.reply({json.dumps(payload)})")
 
     async def send(line: str) -> Reply:
+        log.debug("line taken: %r", line)
         interp_log.push(f"> {line}", classes="text-grey-8")
         try:
             r = await station.execute(line)
@@ -355,6 +360,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         # the value the browser had when Enter went down travels with the key event: the
         # input's own value update is a separate message that may land after it (it did
         # under load, and the line was lost)
+        log.debug("Enter: %r", e.args)
         await submit(e.args if isinstance(e.args, str) else None)
 
     line_in.on("keydown", on_enter,
