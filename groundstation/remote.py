@@ -22,6 +22,7 @@ import asyncio
 import itertools
 import json
 import sys
+from dataclasses import replace
 from typing import Any, Sequence
 
 from groundstation.clock import monotonic
@@ -124,7 +125,7 @@ class RemoteStation:
         self.session = session
         self.timeout = timeout
         self._tel: dict[str, Telemetry] = {}
-        self._scenes: dict[str, dict] = {}
+        self._scenes: dict[str, tuple[float, Scene]] = {}  # key -> (heard at, monotonic s; scene)
         self._waiting: dict[str, asyncio.Future] = {}
         self._ids = itertools.count(1)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -133,6 +134,7 @@ class RemoteStation:
         self.listeners: list = []
         #: telemetry samples heard per drone
         self.heard: dict[str, int] = {}
+        self.bad_scenes = 0
 
     def start(self) -> None:
         self._loop = asyncio.get_running_loop()
@@ -179,13 +181,16 @@ class RemoteStation:
             d["warnings"] = tuple(d.get("warnings", ()))
             fut.set_result(Reply(**d))
 
-    def _on_scene(self, sample: Any) -> None:
+    def _on_scene(self, sample: Any) -> None:  # zenoh's thread
         try:
-            d = json.loads(sample.payload.to_bytes())
-        except ValueError:
+            scene = Scene.from_dict(json.loads(sample.payload.to_bytes()))
+        except (ValueError, TypeError, KeyError, IndexError, AttributeError):
+            self.bad_scenes += 1  # counted and dropped
             return
-        if isinstance(d, dict):
-            self._hand(self._scenes.__setitem__, str(sample.key_expr), d)
+        self._hand(self._heard_scene, str(sample.key_expr), scene)
+
+    def _heard_scene(self, key: str, scene: Scene) -> None:
+        self._scenes[key] = (monotonic(), scene)
 
     # -- Station ---------------------------------------------------------------
 
@@ -196,7 +201,7 @@ class RemoteStation:
     @property
     def actors(self) -> Sequence[str]:
         scene = self.scene()
-        return sorted(scene.get("actors", {})) if isinstance(scene, dict) else []
+        return sorted(scene.actors) if scene is not None else []
 
     @property
     def stations(self) -> Sequence[str]:
@@ -210,16 +215,15 @@ class RemoteStation:
     def telemetry(self, drone: str) -> Telemetry | None:
         return self._tel.get(drone)
 
-    def scene(self) -> Any:
-        """Every station's scene in one (a dict as :meth:`Scene.to_dict` gives): the
-        actors as the latest one has them, every station's cameras and paths."""
+    def scene(self) -> Scene | None:
+        """Every station's scene in one: the actors as the latest one heard has them, every
+        station's cameras and paths (None before any scene is heard)."""
         if not self._scenes:
             return None
-        scenes = sorted(self._scenes.values(), key=lambda d: d.get("t") or 0.0)
-        merged = dict(scenes[-1])
-        merged["cameras"] = [c for d in scenes for c in d.get("cameras", ())]
-        merged["paths"] = {k: v for d in scenes for k, v in (d.get("paths") or {}).items()}
-        return merged
+        scenes = sorted(self._scenes.values(), key=lambda sc: sc[0])
+        last = scenes[-1][1]
+        return replace(last, cameras=tuple(c for _, sc in scenes for c in sc.cameras),
+                       paths={k: v for _, sc in scenes for k, v in sc.paths.items()})
 
     async def execute(self, line: str, drone: str | None = None) -> Reply:
         """Send ``line`` to ``drone`` (default: the selected one) and wait for its reply."""
@@ -270,6 +274,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "for a booting autopilot's pre-arm checks, station.toml arm_wait)")
     parser.add_argument("--wait-for", default=None, metavar="D1,D2",
                         help="before the script, wait until these drones' telemetry is heard (at most 60 s)")
+    try:
+        from groundstation.ui import add_ui_arguments
+        add_ui_arguments(parser)  # the web page of every station's drones, from this host
+    except ImportError:  # pragma: no cover - the UI is optional
+        pass
 
 
 def heard_lines(remote: "RemoteStation") -> list[str]:
@@ -301,9 +310,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: --timeout must be positive, got {args.timeout}", file=sys.stderr)
         return 2
     cfg = replace(cfg, listen=(), connect=tuple(args.connect) or cfg.listen)
+    from groundstation.runtime import checked_ui_options
+    try:
+        ui_opts = checked_ui_options(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     tty = stdin_is_terminal()
-    if not tty and lines is None:
-        print("error: no terminal on stdin for the prompt: give --script FILE", file=sys.stderr)
+    if not tty and lines is None and ui_opts is None:
+        print("error: no terminal on stdin for the prompt: give --script FILE or --ui", file=sys.stderr)
         return 2
 
     async def main() -> int:
@@ -312,6 +327,22 @@ def run(args: argparse.Namespace) -> int:
         session = open_session(cfg)
         remote = RemoteStation(session, timeout=args.timeout)
         remote.start()
+
+        ui_task = None
+        if ui_opts is not None:
+            from groundstation.ui import serve_ui
+            for _ in range(600):  # the page is drawn from a scene: wait for the first one
+                if remote.scene() is not None and remote.drones:
+                    break
+                await asyncio.sleep(0.1)
+            else:
+                print("error: no station's scene heard on zenoh in 60 s (gs/scene/*): is a station running "
+                      "with --zenoh, and are the endpoints right?", file=sys.stderr)
+                remote.close()
+                session.close()
+                return 1
+            ui_task = asyncio.get_running_loop().create_task(serve_ui(
+                remote, **ui_opts, on_ready=lambda url: print(f"web interface: {url}", flush=True)))
 
         async def work() -> None:
             if wait_for:
@@ -331,6 +362,8 @@ def run(args: argparse.Namespace) -> int:
                       flush=True)
             if tty:
                 await run_prompt(remote)
+            elif ui_task is not None:
+                await ui_task  # the web page is the operator's: until a signal
             else:
                 await asyncio.Event().wait()  # listening, until a signal
 
@@ -344,6 +377,8 @@ def run(args: argparse.Namespace) -> int:
                     raise
         finally:
             restore()
+            if ui_task is not None:
+                ui_task.cancel()
             for text in heard_lines(remote):
                 print(text, flush=True)
             remote.close()

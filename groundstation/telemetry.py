@@ -183,6 +183,20 @@ class Scene:
     def to_dict(self) -> dict:
         return _clean(asdict(self))
 
+    @staticmethod
+    def from_dict(d: Mapping[str, Any]) -> "Scene":
+        """The inverse of :meth:`to_dict` (a scene heard over zenoh); KeyError/TypeError/
+        ValueError on a malformed one."""
+        vec3 = lambda v: (float(v[0]), float(v[1]), float(v[2]))  # noqa: E731
+        cams = tuple(CameraView(str(c["drone"]), vec3(c["position"]), float(c["yaw"]), float(c["pitch"]),
+                                float(c.get("roll") or 0.0), float(c["hfov"]), float(c["aspect"]), str(c["mount"]))
+                     for c in d.get("cameras", ()))
+        return Scene(float(d["t"]), vec3(d["arena"]), tuple(d.get("obstacles", ())),
+                     {str(k): vec3(v) for k, v in (d.get("actors") or {}).items()},
+                     {str(k): float(v) for k, v in (d.get("actor_headings") or {}).items()},
+                     float(d.get("actor_radius", 1.0)), cams,
+                     {str(k): tuple(vec3(p) for p in v) for k, v in (d.get("paths") or {}).items()})
+
 
 class Station(Protocol):
     """What a client may ask of a running ground station (the runtime implements it)."""
