@@ -105,3 +105,15 @@ def test_place_does_not_load_the_io_commands():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+def test_importing_the_runtime_leaves_filterpy_to_the_first_flight():
+    """filterpy pulls in scipy.stats (~0.4 s): the runtime imports it in ``warm_up``, just
+    before its ticks start, not when a command merely imports the runtime."""
+    code = ("import sys; import groundstation.runtime, groundstation.remote\n"
+            "print(sorted(m for m in ('filterpy', 'scipy.stats') if m in sys.modules))\n"
+            "from groundstation.control.estimator import load_filterpy; load_filterpy()\n"
+            "print('filterpy' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["[]", "True"], r.stdout

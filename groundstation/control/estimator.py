@@ -16,15 +16,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
 
 from groundstation import frames
 from groundstation.control.models import (ControlConfig, body_accel_from_attitude, tilt_axis, vertical_model)
 from groundstation.frames import wrap_pi
 from groundstation.types import AttitudeCommand, Pose, Vec3
+
+if TYPE_CHECKING:
+    from filterpy.kalman import KalmanFilter
+
+
+def load_filterpy():
+    """filterpy's ``KalmanFilter`` and ``Q_discrete_white_noise``, imported on first use:
+    ``filterpy.kalman`` pulls in scipy.stats (~0.4 s), which no command but a flying one
+    needs (the runtime warms it up before its first tick, :meth:`Runtime.warm_up`)."""
+    from filterpy.common import Q_discrete_white_noise
+    from filterpy.kalman import KalmanFilter
+    return KalmanFilter, Q_discrete_white_noise
 
 
 @dataclass(frozen=True)
@@ -76,6 +87,7 @@ class StateEstimator:
     """
 
     def __init__(self, cfg: ControlConfig, first: Pose) -> None:
+        KalmanFilter, Q_discrete_white_noise = load_filterpy()
         self.cfg = cfg
         T = cfg.dt
         x, y, z = first.position
