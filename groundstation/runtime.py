@@ -78,13 +78,18 @@ class StationConfig:
     arm_wait: float = 60.0
     log_dir: str = "flightlogs"
     telemetry_zenoh: bool = False
+    #: a tick waits (at most ``mocap_wait`` of a period after its slot) for the next mocap
+    #: frame, so the setpoint leaves right after the pose it is computed from arrives
+    tick_on_mocap: bool = True
+    mocap_wait: float = 0.8
     drones: tuple[DroneConfig, ...] = (DroneConfig("D1", "drone1", "fixed", "tcp:127.0.0.1:5760"),)
     actors: tuple[str, ...] = ()
 
 
 def station_config_from_raw(raw: Mapping[str, Any], where: str = "station.toml") -> StationConfig:
     st = dict(raw.get("station", {}))
-    known = {"rate_hz", "takeoff_height", "land_height", "arm_wait", "log_dir", "telemetry_zenoh"}
+    known = {"rate_hz", "takeoff_height", "land_height", "arm_wait", "log_dir", "telemetry_zenoh", "tick_on_mocap",
+             "mocap_wait"}
     for key in st:
         if key not in known:
             raise ConfigError(f"{where}: station: unknown key {key!r} (known: {', '.join(sorted(known))})")
@@ -94,8 +99,16 @@ def station_config_from_raw(raw: Mapping[str, Any], where: str = "station.toml")
             kw[key] = number(st[key], f"{where}: station.{key}", positive=True)
     if "log_dir" in st:
         kw["log_dir"] = str(st["log_dir"])
-    if "telemetry_zenoh" in st:
-        kw["telemetry_zenoh"] = bool(st["telemetry_zenoh"])
+    for key in ("telemetry_zenoh", "tick_on_mocap"):
+        if key in st:
+            if not isinstance(st[key], bool):
+                raise ConfigError(f"{where}: station.{key}: must be true or false, got {st[key]!r}")
+            kw[key] = st[key]
+    if "mocap_wait" in st:
+        kw["mocap_wait"] = number(st["mocap_wait"], f"{where}: station.mocap_wait")
+        if not 0.0 <= kw["mocap_wait"] < 1.0:
+            raise ConfigError(f"{where}: station.mocap_wait: must be a fraction of the period in [0, 1), "
+                              f"got {st['mocap_wait']!r}")
     drones = []
     for name, t in dict(raw.get("drones", {})).items():
         if not isinstance(t, Mapping):
@@ -820,6 +833,9 @@ class Runtime:
         self.flightlog = FlightLog(log_path, meta or {}, t=clock.now()) if log_path else None
         self.tasks: list[asyncio.Task] = []
         self.mocap_frames = 0
+        #: station time (s) the newest mocap frame was fed at; the ticks waiting for it
+        self.mocap_fed_at = -math.inf
+        self._frame_waiters: list[asyncio.Future] = []
         #: an optional timing hook (benchmarks/bench_station.py): when a dict, the tracker's
         #: nanoseconds are added under "tracker_update" (feed) and "tracker_state" (the
         #: WorldState of each tick); None (the default): not timed
@@ -1148,6 +1164,12 @@ class Runtime:
             self.tracker.update(frame)
             _lap(prof, "tracker_update", t0)
         self.mocap_frames += 1
+        self.mocap_fed_at = self.clock.now()
+        if self._frame_waiters:
+            waiters, self._frame_waiters = self._frame_waiters, []
+            for f in waiters:
+                if not f.done():
+                    f.set_result(None)
 
     async def run_mocap(self, url: str) -> None:
         """Read ``natnet://HOST[:PORT]``, ``zenoh`` or ``replay:FILE`` into the tracker."""
@@ -1262,15 +1284,31 @@ class Runtime:
             self._selected = cfg.name
         return d
 
+    async def _mocap_after(self, t: float, until: float) -> None:
+        """Until a mocap frame is fed after station time ``t``, at most until ``until``."""
+        fut = asyncio.get_running_loop().create_future()
+        self._frame_waiters.append(fut)
+        try:
+            await asyncio.wait_for(fut, max(0.0, until - self.clock.now()) / self.clock.speed)
+        except asyncio.TimeoutError:
+            pass
+
     async def run_drone(self, d: DroneLoop) -> None:
         """The fixed-rate task: tick at k * T on the station clock; a late tick is counted
-        and the schedule skips ahead (never a burst of stale ticks)."""
+        and the schedule skips ahead (never a burst of stale ticks). With ``tick_on_mocap``
+        the tick of slot k * T starts when the first mocap frame after k * T is fed (within
+        ``mocap_wait`` of a period; at once while the mocap is silent), so the setpoint
+        leaves right after the pose it is computed from: the wait is not lateness."""
         period = 1.0 / self.cfg.rate_hz
+        wait = self.cfg.mocap_wait * period if self.cfg.tick_on_mocap else 0.0
         next_t = math.ceil(self.clock.now() / period) * period
         while not self._stopping:
             await self.clock.sleep_until(next_t)
             now = self.clock.now()
             late = now - next_t
+            if wait > 0.0 and self.mocap_fed_at < next_t and now - self.mocap_fed_at < 2.0 * period \
+                    and late < wait:
+                await self._mocap_after(next_t, next_t + wait)
             s = d.stats
             s.ticks += 1
             s.lateness.append(late)
