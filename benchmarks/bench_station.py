@@ -101,7 +101,7 @@ def core_busy(a, b) -> dict | None:
 
 
 async def run_one(n: int, m: int, seconds: float, settle: float, rate: float, shot: bool,
-                  physics_hz: float, cpu: int) -> dict:
+                  physics_hz: float, cpu: int, min_separation: float = 0.5) -> dict:
     from groundstation.clock import Clock, monotonic
     from groundstation.config import load_config
     from groundstation.mocap import natnet as nn
@@ -130,6 +130,9 @@ async def run_one(n: int, m: int, seconds: float, settle: float, rate: float, sh
         clock = Clock(1.0)
         rt = await connect_station(cfg, load_config(None), clock, {d.name: d.vehicle for d in drones},
                                    config_dir=None, log_path=None, meta={"command": "bench_station"})
+        # the drones wait 0.8 m apart (bench_world.py): small drones' separation, not the
+        # shipped 1.5 m, or every drone starts inside its neighbours' barriers
+        rt.navigator_config = replace(rt.navigator_config, min_separation=min_separation)
         mocap = asyncio.get_running_loop().create_task(rt.run_mocap(f"natnet://127.0.0.1:{ports['natnet']}"))
         await rt.start()
         bodies = {d.body for d in drones} | set(actors)
@@ -290,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cpu", type=int, default=0, help="the station's core (the world gets the other)")
     p.add_argument("--switch-interval", type=float, default=None, metavar="S",
                    help="sys.setswitchinterval in the station process (Python's default 0.005 s)")
+    p.add_argument("--min-separation", type=float, default=0.5, metavar="M",
+                   help="the drones' separation (m; the grid is 0.8 m, so below 0.55 with the tracking margin)")
     p.add_argument("--markdown", action="store_true")
     p.add_argument("--out", default=str(RESULTS))
     p.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
@@ -302,14 +307,15 @@ def main(argv: list[str] | None = None) -> int:
         import logging
         logging.basicConfig(level=logging.WARNING, format="%(message)s")
         out = asyncio.run(run_one(args.one, args.actors, args.seconds, args.settle, args.rate, args.shot,
-                                  args.physics_hz, args.cpu))
+                                  args.physics_hz, args.cpu, args.min_separation))
         print("RESULT " + json.dumps(out), flush=True)
         return 0
     rows = []
     for n in (int(x) for x in args.drones.split(",") if x.strip()):
         cmd = [sys.executable, __file__, "--one", str(n), "--actors", str(args.actors), "--seconds", str(args.seconds),
                "--settle", str(args.settle), "--rate", str(args.rate), "--physics-hz", str(args.physics_hz),
-               "--cpu", str(args.cpu)] + (["--shot"] if args.shot else []) \
+               "--cpu", str(args.cpu), "--min-separation", str(args.min_separation)] \
+            + (["--shot"] if args.shot else []) \
             + (["--switch-interval", str(args.switch_interval)] if args.switch_interval else [])
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.seconds + 180)
         res = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
@@ -322,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"cpus": os.cpu_count(), "station_core": args.cpu, "rate_hz": args.rate, "seconds": args.seconds,
             "actors": args.actors, "physics_hz": args.physics_hz, "shot": args.shot,
+            "min_separation_m": args.min_separation,
             "switch_interval_s": args.switch_interval or sys.getswitchinterval(),
             "when": time.strftime("%Y-%m-%d %H:%M:%S")}
     out.write_text(json.dumps({"meta": meta, "runs": rows}, indent=1) + "\n")

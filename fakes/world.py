@@ -107,7 +107,11 @@ class World:
             self.sitls[name] = Sitl(autopilot=d.autopilot, port=0, speedup=self.speed, seed=seed + i, sysid=i + 1,
                                     overrides={"home": [d.home[0], d.home[1], 0.0],
                                                "home_heading_deg": math.degrees(d.heading),
-                                               "ready_delay_s": boot_s},
+                                               "ready_delay_s": boot_s,
+                                               # set up as a pilot sets up an indoor drone: a
+                                               # station that dies gets it landed (not a default)
+                                               **({"FS_GCS_ENABLE": 5} if d.autopilot == "ardupilot"
+                                                  else {})},
                                     config_dir=config_dir)
         self._faults: dict[str, tuple[str, float, Pose | None]] = {}  # body -> (kind, until, frozen)
         sources: dict[str, Callable[..., Pose]] = {}

@@ -30,6 +30,8 @@ from groundstation.telemetry import (Reply, Scene, Telemetry, command_key, reply
 
 SCENE_KEY = "gs/scene/{station}"
 SCENE_ALL = "gs/scene/*"
+#: s: a station's scene older than this is left out of the merged one (published at 2 Hz)
+SCENE_TIMEOUT_S = 5.0
 
 
 def scene_key(station: str) -> str:
@@ -217,10 +219,14 @@ class RemoteStation:
 
     def scene(self) -> Scene | None:
         """Every station's scene in one: the actors as the latest one heard has them, every
-        station's cameras and paths (None before any scene is heard)."""
+        station's cameras and paths; a station silent for ``SCENE_TIMEOUT_S`` is left out
+        (the latest scene stays when all are). None before any scene is heard."""
         if not self._scenes:
             return None
-        scenes = sorted(self._scenes.values(), key=lambda sc: sc[0])
+        now = monotonic()
+        # a station that went silent (stopped, or its host lost) leaves its cameras out
+        scenes = sorted((sc for sc in self._scenes.values() if now - sc[0] <= SCENE_TIMEOUT_S),
+                        key=lambda sc: sc[0]) or [max(self._scenes.values(), key=lambda sc: sc[0])]
         last = scenes[-1][1]
         return replace(last, cameras=tuple(c for _, sc in scenes for c in sc.cameras),
                        paths={k: v for _, sc in scenes for k, v in sc.paths.items()})

@@ -836,6 +836,8 @@ class Runtime:
         #: station time (s) the newest mocap frame was fed at; the ticks waiting for it
         self.mocap_fed_at = -math.inf
         self._frame_waiters: list[asyncio.Future] = []
+        self._tick_cost = 0.0  # s (station time), a drone tick's duration, averaged
+        self._mocap_period = 0.0  # s (station time) between mocap frames, averaged
         #: an optional timing hook (benchmarks/bench_station.py): when a dict, the tracker's
         #: nanoseconds are added under "tracker_update" (feed) and "tracker_state" (the
         #: WorldState of each tick); None (the default): not timed
@@ -1164,7 +1166,11 @@ class Runtime:
             self.tracker.update(frame)
             _lap(prof, "tracker_update", t0)
         self.mocap_frames += 1
-        self.mocap_fed_at = self.clock.now()
+        now = self.clock.now()
+        gap = now - self.mocap_fed_at
+        if 0.0 < gap < 0.5:  # the mocap's period, averaged (a gap of a lost stream is not one)
+            self._mocap_period += 0.05 * (gap - self._mocap_period) if self._mocap_period else gap
+        self.mocap_fed_at = now
         if self._frame_waiters:
             waiters, self._frame_waiters = self._frame_waiters, []
             for f in waiters:
@@ -1297,8 +1303,11 @@ class Runtime:
         """The fixed-rate task: tick at k * T on the station clock; a late tick is counted
         and the schedule skips ahead (never a burst of stale ticks). With ``tick_on_mocap``
         the tick of slot k * T starts when the first mocap frame after k * T is fed (within
-        ``mocap_wait`` of a period; at once while the mocap is silent), so the setpoint
-        leaves right after the pose it is computed from: the wait is not lateness."""
+        ``mocap_wait`` of a period, and never so long that this process's ticks of the slot,
+        at their measured duration, would run past it; at once while the mocap is silent or
+        when the next frame is not due within that wait),
+        so the setpoint leaves right after the pose it is computed from: the wait is not
+        lateness."""
         period = 1.0 / self.cfg.rate_hz
         wait = self.cfg.mocap_wait * period if self.cfg.tick_on_mocap else 0.0
         next_t = math.ceil(self.clock.now() / period) * period
@@ -1306,9 +1315,14 @@ class Runtime:
             await self.clock.sleep_until(next_t)
             now = self.clock.now()
             late = now - next_t
-            if wait > 0.0 and self.mocap_fed_at < next_t and now - self.mocap_fed_at < 2.0 * period \
-                    and late < wait:
-                await self._mocap_after(next_t, next_t + wait)
+            # wait no longer than leaves this process's ticks of the slot time to run in it
+            budget = min(wait, period - 1.5 * len(self.drone_loops) * self._tick_cost)
+            # ... and only for a frame due within it (the newest one may be as fresh as it gets)
+            due = self.mocap_fed_at + self._mocap_period
+            if budget > 0.0 and self.mocap_fed_at < next_t and now - self.mocap_fed_at < 2.0 * period \
+                    and late < budget and due - next_t <= budget:
+                await self._mocap_after(next_t, next_t + budget)
+            started = self.clock.now()
             s = d.stats
             s.ticks += 1
             s.lateness.append(late)
@@ -1330,6 +1344,7 @@ class Runtime:
             except Exception as exc:  # noqa: BLE001 - a failing tick holds, it never kills the loop
                 self.event(d.name, "error", f"tick failed: {type(exc).__name__}: {exc}")
                 log.exception("tick failed")
+            self._tick_cost += 0.05 * (self.clock.now() - started - self._tick_cost)
             next_t += period
 
     def warm_up(self) -> None:
