@@ -1348,15 +1348,12 @@ class Runtime:
             next_t += period
 
     def warm_up(self) -> None:
-        """Build the PSL parser and import the estimator's filterpy, so neither the first
-        sentence typed in flight nor the first take-off stalls the loop (lark builds its
-        tables on first use)."""
+        """Build the PSL parser and touch the planner once, so the first sentence typed in
+        flight does not stall the loop (lark builds its tables on first use)."""
         try:
             parse("MS on A")
         except PSLError:  # pragma: no cover - the grammar's own test covers this
             pass
-        from groundstation.control.estimator import load_filterpy
-        load_filterpy()  # scipy.stats, ~0.4 s: now, not at the first take-off
 
     async def start(self) -> None:
         self.warm_up()

@@ -34,6 +34,7 @@ from typing import Mapping
 
 from groundstation.config import ConfigError, load_raw
 from groundstation.frames import heading_of_enu_q
+from groundstation.kalman import constant_acceleration, predict3, update3, white_jerk_q  # noqa: F401 (white_jerk_q: tests)
 from groundstation.types import Pose, PoseFrame, Vec3, WorldState
 
 REASONS = ("nonfinite", "zero_quaternion", "non_unit_quaternion", "out_of_order", "teleport")
@@ -74,15 +75,6 @@ def load_tracker_config(user_dir: str | Path | None = None) -> TrackerConfig:
     return TrackerConfig.from_table(load_raw(user_dir).get("mocap.toml", {}).get("tracker", {}))
 
 
-def white_jerk_q(dt: float, q: float) -> tuple[float, float, float, float, float, float]:
-    """The process noise of one axis of the constant-acceleration model over ``dt`` (s) for
-    a white jerk of spectral density ``q`` (m^2/s^5): the upper triangle (00, 01, 02, 11, 12,
-    22) of filterpy's ``Q_continuous_white_noise(dim=3)``, in closed form."""
-    d2 = dt * dt
-    d3 = d2 * dt
-    return (q * d3 * d2 / 20.0, q * d2 * d2 / 8.0, q * d3 / 6.0, q * d3 / 3.0, q * d2 / 2.0, q * dt)
-
-
 class _Track:
     """One body's constant-acceleration Kalman filter and its last accepted pose.
 
@@ -90,9 +82,9 @@ class _Track:
     transition, the process noise, the measurement noise and the initial covariance, so they
     share one 3x3 covariance for all time, and each position is a scalar update (module
     docstring). So one covariance ``P`` (its upper triangle) and three [p, v, a] states, in
-    plain floats: the same numbers as filterpy's 9-state filter (tests/test_world_filter.py,
-    to 1e-9), without rebuilding F and Q as matrices on every frame (issue 15: 0.44 ms a
-    body update before, a few microseconds now)."""
+    plain floats (groundstation/kalman.py): the same numbers as filterpy's 9-state filter
+    (tests/test_world_filter.py, to 1e-9), without rebuilding F and Q as matrices on every
+    frame (issue 15: 0.44 ms a body update before, a few microseconds now)."""
 
     __slots__ = ("x", "P", "r", "q", "t_filter", "pose")
 
@@ -107,42 +99,14 @@ class _Track:
 
     def add(self, pose: Pose) -> None:
         dt = pose.t - self.t_filter
-        p00, p01, p02, p11, p12, p22 = self.P
         if dt > 0:
             h = 0.5 * dt * dt
             for x in self.x:  # x' = F x
                 x[0] += dt * x[1] + h * x[2]
                 x[1] += dt * x[2]
-            # P' = F P F' + Q, with F = [[1, dt, h], [0, 1, dt], [0, 0, 1]]
-            a00 = p00 + dt * p01 + h * p02
-            a01 = p01 + dt * p11 + h * p12
-            a02 = p02 + dt * p12 + h * p22
-            a11 = p11 + dt * p12
-            a12 = p12 + dt * p22
-            q00, q01, q02, q11, q12, q22 = white_jerk_q(dt, self.q)
-            p00 = a00 + dt * a01 + h * a02 + q00
-            p01 = a01 + dt * a02 + q01
-            p02 = a02 + q02
-            p11 = a11 + dt * a12 + q11
-            p12 = a12 + q12
-            p22 = p22 + q22
-        # the scalar update of each axis' position, the Joseph form as filterpy's
-        s = p00 + self.r
-        k0, k1, k2 = p00 / s, p01 / s, p02 / s
-        for x, z in zip(self.x, pose.position):
-            e = z - x[0]
-            x[0] += k0 * e
-            x[1] += k1 * e
-            x[2] += k2 * e
-        # (I - K H) P (I - K H)' + K r K'
-        r = self.r
-        m0 = 1.0 - k0
-        self.P = (m0 * m0 * p00 + k0 * k0 * r,
-                  m0 * (p01 - k1 * p00) + k0 * k1 * r,
-                  m0 * (p02 - k2 * p00) + k0 * k2 * r,
-                  p11 - 2.0 * k1 * p01 + k1 * k1 * p00 + k1 * k1 * r,
-                  p12 - k1 * p02 - k2 * p01 + k1 * k2 * p00 + k1 * k2 * r,
-                  p22 - 2.0 * k2 * p02 + k2 * k2 * p00 + k2 * k2 * r)
+            self.P = predict3(self.P, constant_acceleration(dt), white_jerk_q(dt, self.q))
+        # each axis' position, a scalar update of the shared covariance (groundstation/kalman.py)
+        self.P = update3(self.P, self.x, [(z,) for z in pose.position], (self.r,))
         self.t_filter = pose.t
         self.pose = pose
 

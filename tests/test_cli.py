@@ -107,13 +107,16 @@ def test_place_does_not_load_the_io_commands():
     assert r.stdout.strip() == "[]"
 
 
-def test_importing_the_runtime_leaves_filterpy_to_the_first_flight():
-    """filterpy pulls in scipy.stats (~0.4 s): the runtime imports it in ``warm_up``, just
-    before its ticks start, not when a command merely imports the runtime."""
+def test_the_runtime_never_loads_filterpy():
+    """filterpy pulls in scipy.stats (~0.4 s of start-up): the estimator and the tracker
+    are its filters in plain floats (filterpy is their reference in the tests only), so
+    neither importing the runtime nor running an estimator loads it."""
     code = ("import sys; import groundstation.runtime, groundstation.remote\n"
-            "print(sorted(m for m in ('filterpy', 'scipy.stats') if m in sys.modules))\n"
-            "from groundstation.control.estimator import load_filterpy; load_filterpy()\n"
-            "print('filterpy' in sys.modules)")
+            "from groundstation.control.estimator import StateEstimator\n"
+            "from groundstation.control.models import ControlConfig\n"
+            "from groundstation.types import Pose\n"
+            "StateEstimator(ControlConfig(), Pose.from_heading(0.0, (0, 0, 1), 0.0)).step(0.02, None, None)\n"
+            "print(sorted(m for m in ('filterpy', 'scipy.stats') if m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["[]", "True"], r.stdout
+    assert r.stdout.strip() == "[]", r.stdout

@@ -261,12 +261,12 @@ def test_estimator_prediction_is_the_time_variant_model(c, pitch, roll, v):
     the same as F x + B_k u_b with B_k = B0 (x) R(c_k) of translation_model."""
     cfg = ControlConfig(tau=0.7, k=0.9, tau_tilt=0.2)
     est = StateEstimator(cfg, Pose.from_heading(0.0, (1.0, 2.0, 1.0), 0.3))
-    est.translation.x[:, 0] = (1.0, v[0], 0.1, 2.0, v[1], -0.2)
-    x0 = est.translation.x.copy()
+    est.axes = [[1.0, v[0], 0.1], [2.0, v[1], -0.2]]
+    x0 = np.array(est.axes[0] + est.axes[1])
     est.predict(AttitudeCommand(0.0, roll, pitch, 0.0, 0.0, yaw=c))  # about the yaw SENT
     F, B = translation_model(cfg.dt, cfg.tau, cfg.k, c, cfg.tau_tilt)
     u_b = np.array(body_accel_from_attitude(roll, pitch))
-    assert est.translation.x[:, 0] == pytest.approx(F @ x0[:, 0] + B @ u_b, abs=1e-12)
+    assert est.axes[0] + est.axes[1] == pytest.approx(F @ x0 + B @ u_b, abs=1e-12)
 
 
 def test_estimator_ignores_late_frames_and_wraps_the_course():

@@ -28,6 +28,7 @@ from scipy.linalg import solve_discrete_are
 from groundstation.control.estimator import EstimatedState
 from groundstation.control.models import ControlConfig, HoverThrust, tilt_axis, vertical_model
 from groundstation.frames import wrap_pi
+from groundstation.kalman import constant_acceleration, predict3, update3, white_jerk_q
 from groundstation.types import AttitudeCommand, NavSetpoint, Vec3
 
 
@@ -96,19 +97,18 @@ class CourseTracker:
     older :class:`CourseRate`) lags the rate by its time constant and has no acceleration
     at all, so the aim came late into every turn and overshot out of it. An innovation
     beyond ``step`` (rad) is a course step, not a turn: the course is reset to it, the rate
-    and acceleration kept; so is a gap beyond ``max_gap`` (s). Plain floats (50 Hz tick)."""
+    and acceleration kept; so is a gap beyond ``max_gap`` (s). Plain floats (groundstation/kalman.py)."""
 
     def __init__(self, jerk: float = 20.0, sigma: float = math.radians(0.3),
                  step: float = math.radians(15.0), max_gap: float = 0.5) -> None:
         self.jerk, self.sigma, self.step, self.max_gap = jerk, sigma, step, max_gap
         self.course = self.rate = self.accel = 0.0
         self.t: float | None = None
-        self._P = [[sigma * sigma, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 10.0]]
+        self._P = (sigma * sigma, 0.0, 0.0, 1.0, 0.0, 10.0)  # upper triangle (groundstation/kalman.py)
 
     def _reset(self, t: float, course: float) -> None:
         self.t, self.course = t, course
-        s2 = self.sigma * self.sigma
-        self._P = [[s2, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 10.0]]
+        self._P = (self.sigma * self.sigma, 0.0, 0.0, 1.0, 0.0, 10.0)
 
     def update(self, t: float, course: float) -> tuple[float, float]:
         """(rate rad/s, acceleration rad/s^2) after the course (rad) at ``t`` (s)."""
@@ -124,24 +124,14 @@ class CourseTracker:
         c = self.course + dt * self.rate + 0.5 * dt * dt * self.accel
         r = self.rate + dt * self.accel
         a = self.accel
-        P = self._P
-        h = 0.5 * dt * dt
-        F = ((1.0, dt, h), (0.0, 1.0, dt), (0.0, 0.0, 1.0))
-        FP = [[sum(F[i][k] * P[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-        q = self.jerk * self.jerk
-        d2, d3, d4, d5 = dt * dt, dt ** 3, dt ** 4, dt ** 5
-        Q = ((d5 / 20.0, d4 / 8.0, d3 / 6.0), (d4 / 8.0, d3 / 3.0, d2 / 2.0), (d3 / 6.0, d2 / 2.0, dt))
-        P = [[sum(FP[i][k] * F[j][k] for k in range(3)) + q * Q[i][j] for j in range(3)] for i in range(3)]
+        P = predict3(self._P, constant_acceleration(dt), white_jerk_q(dt, self.jerk * self.jerk))
         innovation = wrap_pi(course - c)
         if abs(innovation) > self.step:  # a step, not a turn
             self.course, self.rate, self.accel, self._P = wrap_pi(course), r, a, P
             return self.rate, self.accel
-        S = P[0][0] + self.sigma * self.sigma
-        K = [P[i][0] / S for i in range(3)]
-        self.course = wrap_pi(c + K[0] * innovation)
-        self.rate = r + K[1] * innovation
-        self.accel = a + K[2] * innovation
-        self._P = [[P[i][j] - K[i] * P[0][j] for j in range(3)] for i in range(3)]
+        x = [c, r, a]
+        self._P = update3(P, (x,), ((c + innovation,),), (self.sigma * self.sigma,))
+        self.course, self.rate, self.accel = wrap_pi(x[0]), x[1], x[2]
         return self.rate, self.accel
 
 
