@@ -156,13 +156,14 @@ def test_fly_prompt_on_a_terminal_with_the_log_elsewhere(tmp_path):
 
 
 def test_fly_without_a_terminal_needs_a_script_or_the_web_page():
-    """No terminal and neither --script nor --ui: nothing could command the drone, so say
-    what to give, in one line, before connecting to anything."""
+    """No terminal and neither --script, --ui nor --zenoh: nothing could command the drone,
+    so say what to give, in one line, before connecting to anything."""
     out = subprocess.run([sys.executable, "-m", "groundstation", "fly", "--vehicle", "tcp:127.0.0.1:9"],
                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out
     assert out.stderr.strip() == ("error: no terminal on stdin for the prompt: give --script FILE (runs it, then "
-                                  "stops) or --ui (commands through the web page)"), out.stderr
+                                  "stops), --ui (commands through the web page) or --zenoh (commands on "
+                                  "gs/<drone>/command)"), out.stderr
     assert out.stdout == ""
 
 
