@@ -19,8 +19,9 @@ are measured:
 * ``deadline_misses``, ``lateness_p99_ms`` (DroneLoop.stats);
 * ``latency_ms``: mocap to setpoint on the wire: from the receive stamp (NatNet client's
   monotonic time at the datagram) of the newest frame fed to the tracker before the tick
-  began, to the moment the driver's writer thread hands that tick's SET_ATTITUDE_TARGET
-  bytes to the TCP socket; median, p99; ``tick_to_wire_ms`` the same from the tick's start;
+  began, to the moment that tick's SET_ATTITUDE_TARGET bytes are handed to the TCP socket
+  (by the ticking thread itself when the socket takes them at once, else by the driver's
+  writer thread); median, p99; ``tick_to_wire_ms`` the same from the tick's start;
 * ``maxrss_mb`` (resource.getrusage), the world process's CPU share (did it keep up).
 
 ``python benchmarks/bench_station.py [--drones 1,5,10,20] [--actors 10] [--seconds 60]
@@ -188,7 +189,17 @@ async def run_one(n: int, m: int, seconds: float, settle: float, rate: float, sh
                             lat.append(now - stamps[0])
                         tick_to_wire.append(now - stamps[1])
 
-            d.tick, tr.send, tr._send_all = tick, send, send_all
+            def send_now(sock, buf, orig=tr._send_now, fifo=fifo):  # bytes sent from the ticking thread
+                rest = orig(sock, buf)
+                if msgid(buf) == SET_ATTITUDE_TARGET and fifo:
+                    now, stamps = monotonic(), fifo.popleft()  # the first bytes are on the wire
+                    if stamps is not None:
+                        if stamps[0] is not None:
+                            lat.append(now - stamps[0])
+                        tick_to_wire.append(now - stamps[1])
+                return rest
+
+            d.tick, tr.send, tr._send_all, tr._send_now = tick, send, send_all, send_now
         rt.profile = rt_prof
         frames0 = rt.mocap_frames
         for d in rt.drone_loops.values():

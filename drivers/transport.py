@@ -279,6 +279,8 @@ class Transport:
         self._inline = False
         self._writer: threading.Thread | None = None
         self._wq: queue.SimpleQueue = queue.SimpleQueue()
+        #: held while bytes go out on a TCP socket (the writer, or a send from the caller)
+        self._send_lock = threading.Lock()
         self.sent = 0
         self.send_errors = 0
         self.received = 0  # datagrams / chunks handled by the link state
@@ -560,6 +562,22 @@ class Transport:
         else:
             if self.tlog is not None:  # stamped when queued: the writer sends within moments
                 self.tlog.record(self.clock(), buf)
+            if self.is_tcp and self._wq.empty() and self._send_lock.acquire(blocking=False):
+                # nothing queued and the writer idle: send now, from this thread, what the
+                # socket takes without blocking (the writer would get the bytes only when
+                # this thread lets go of the GIL: milliseconds in a busy tick); the rest,
+                # if any, goes to the writer, still in order
+                try:
+                    rest = self._send_now(self.conn.port, buf)
+                except OSError:
+                    self.send_errors += 1
+                    return
+                finally:
+                    self._send_lock.release()
+                if rest is None:
+                    self.sent += 1
+                    return
+                buf = rest
             self._wq.put(buf)
 
     def _udp_destinations(self, sysid: int | None) -> list:
@@ -580,12 +598,26 @@ class Transport:
                 return
             try:
                 if self.is_tcp:
-                    self._send_all(self.conn.port, buf)
+                    with self._send_lock:
+                        self._send_all(self.conn.port, buf)
                 else:
                     self.conn.write(buf)
                 self.sent += 1
             except Exception:  # noqa: BLE001
                 self.send_errors += 1
+
+    @staticmethod
+    def _send_now(sock: socket.socket, buf: bytes) -> bytes | None:
+        """Send what the (non-blocking) socket takes at once; None when all of ``buf``
+        went, else the bytes left."""
+        view = memoryview(buf)
+        while view:
+            try:
+                n = sock.send(view)
+            except (BlockingIOError, InterruptedError):
+                return bytes(view)
+            view = view[n:]
+        return None
 
     def _send_all(self, sock: socket.socket, buf: bytes) -> None:
         view = memoryview(buf)
