@@ -69,15 +69,31 @@ class Collector:
     t_first: float | None = None
     t_last: float | None = None
     events: list = field(default_factory=list)
+    #: the closest two airborne drones came (m, centre to centre, mocap positions)
+    min_drone_distance: float = math.inf
+    #: each drone's own figures (a Collector per drone; None in a drone's own)
+    per_drone: dict | None = field(default_factory=dict)
 
     def __call__(self, tel: Telemetry, rt: Runtime) -> None:
         self.t_first = tel.t if self.t_first is None else self.t_first
         self.t_last = tel.t
+        if self.per_drone is not None:
+            mine = self.per_drone.get(tel.drone)
+            if mine is None:
+                mine = self.per_drone[tel.drone] = Collector(self.arena, self.actor_radius, self.rate_hz,
+                                                             per_drone=None)
+            mine(tel, rt)
         d = rt.drone_loops[tel.drone]
         airborne = d.phase == "flying" and tel.position is not None and tel.position[2] > 0.3
         if not airborne:
             return
         p = tel.position
+        if self.per_drone is not None and len(rt.drone_loops) > 1:
+            world = rt.world(tel.t)
+            for other in rt.drone_loops.values():
+                pose = world.bodies.get(other.cfg.body)
+                if other is not d and other.phase == "flying" and pose is not None and pose.position[2] > 0.3:
+                    self.min_drone_distance = min(self.min_drone_distance, math.dist(p, pose.position))
         half_x, half_y = self.arena[0] / 2, self.arena[1] / 2
         if abs(p[0]) > half_x or abs(p[1]) > half_y or p[2] > self.arena[2]:
             self.left_arena = True
@@ -113,14 +129,8 @@ def _p99(xs: Sequence[float]) -> float:
     return s[min(len(s) - 1, int(math.ceil(0.99 * len(s))) - 1)]
 
 
-def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
-    """The run in numbers (names as the issue gives them; times in station seconds)."""
-    lateness = [x for d in rt.drone_loops.values() for x in d.stats.lateness]
-    misses = sum(d.stats.deadline_misses for d in rt.drone_loops.values())
-    ticks = sum(d.stats.ticks for d in rt.drone_loops.values())
-    period = 1.0 / rt.cfg.rate_hz
-    jitter_p99 = _p99(lateness)
-    kept_up = ticks > 0 and misses <= 0.02 * ticks and jitter_p99 < period
+def _figures(c: Collector) -> dict:
+    """The figures of the flight a Collector saw (the whole crew's, or one drone's)."""
     return {
         "in_frame_ratio": (c.ticks_in_frame / c.ticks_with_shot) if c.ticks_with_shot else None,
         "framing_error_rms": _rms(c.framing_errors),
@@ -134,6 +144,28 @@ def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
         "left_arena": c.left_arena,
         "tracking_error_rms_m": _rms(c.tracking_errors),
         "max_speed_mps": c.max_speed,
+    }
+
+
+def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
+    """The run in numbers (names as the issue gives them; times in station seconds): the
+    crew's, and under ``drones`` each drone's (its own deadline misses and jitter too);
+    ``min_drone_distance_m`` the closest two airborne drones came (None with one drone)."""
+    lateness = [x for d in rt.drone_loops.values() for x in d.stats.lateness]
+    misses = sum(d.stats.deadline_misses for d in rt.drone_loops.values())
+    ticks = sum(d.stats.ticks for d in rt.drone_loops.values())
+    period = 1.0 / rt.cfg.rate_hz
+    jitter_p99 = _p99(lateness)
+    kept_up = ticks > 0 and misses <= 0.02 * ticks and jitter_p99 < period
+    drones = {}
+    for name, d in rt.drone_loops.items():
+        mine = (c.per_drone or {}).get(name)
+        figures = _figures(mine) if mine is not None else _figures(Collector(c.arena, c.actor_radius, c.rate_hz))
+        drones[name] = {**figures, "deadline_misses": d.stats.deadline_misses,
+                        "jitter_p99_ms": _p99(d.stats.lateness) * 1000.0, "ticks": d.stats.ticks}
+    return {
+        **_figures(c),
+        "min_drone_distance_m": None if math.isinf(c.min_drone_distance) else c.min_drone_distance,
         "deadline_misses": misses,
         "jitter_p99_ms": jitter_p99 * 1000.0,
         "duration_s": (c.t_last - c.t_first) if c.t_first is not None else 0.0,
@@ -141,6 +173,7 @@ def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
         "speed": speed,
         "kept_up": kept_up,
         "safety_radius_m": c.actor_radius,
+        "drones": drones,
         "events": [f"{t:.2f} {d or '-'} {lvl}: {m}" for t, d, lvl, m in rt.events if lvl != "info"][-50:],
     }
 
