@@ -43,6 +43,7 @@ from groundstation.framing.camera import (Camera, Orientation, camera_pose, exac
 from groundstation.framing.placement import PlacementError, eye_point
 from groundstation.psl import PSLError, parse
 from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
+from groundstation.crew import CrewBoard, CrewLink, CrewState, others
 from groundstation.types import AttitudeCommand, NavSetpoint, Pose, PoseFrame, ShotSpec, Vec3, WorldState
 from groundstation.world import Tracker, load_tracker_config
 
@@ -847,12 +848,13 @@ class Runtime:
         self._stopping = False
         self._zenoh: Any = None
         self._bridges: list[Any] = []
-        from groundstation.crew import CrewBoard
         #: the other station processes' drones, heard over zenoh (groundstation/crew.py)
         self.crew = CrewBoard()
         self.crew_link: Any = None
         #: this process's name among the crew's stations (fly --station-name)
         self.station_name = "station"
+        #: station.toml's drones: name -> mocap body (the config never changes in flight)
+        self._drone_bodies = {d.name: d.body for d in cfg.drones}
 
     # -- Station ------------------------------------------------------------------
 
@@ -877,7 +879,7 @@ class Runtime:
         process, of station.toml, or heard from another station's crew)."""
         if self.cfg.actors:
             return list(self.cfg.actors)
-        bodies = {d.cfg.body for d in self.drone_loops.values()} | {d.body for d in self.cfg.drones}
+        bodies = {d.cfg.body for d in self.drone_loops.values()} | set(self._drone_bodies.values())
         if self.crew.states:
             bodies |= self.crew.bodies()
         return sorted(n for n in world.bodies if n not in bodies)
@@ -901,11 +903,10 @@ class Runtime:
                 continue
             v = d.nav_state.velocity if d.nav_state is not None else world.velocities.get(d.cfg.body, (0.0, 0.0, 0.0))
             own[name] = (pose.position, v)
-        known = {d.name: d.body for d in self.cfg.drones if d.name not in self.drone_loops}
+        known = {n: b for n, b in self._drone_bodies.items() if n not in self.drone_loops}
         known.update({n: s.body for n, (_, s) in self.crew.states.items() if n not in self.drone_loops})
         if not known:
             return own
-        from groundstation.crew import others
         wanted = set(known.values())
         bodies = {b: (p.position, world.velocities.get(b, (0.0, 0.0, 0.0))) for b, p in world.bodies.items()
                   if b in wanted and b not in world.stale}
@@ -1132,7 +1133,6 @@ class Runtime:
     def publish_crew(self, d: DroneLoop, t: float, world: WorldState, pose: Pose | None,
                      setpoint: NavSetpoint | None) -> None:
         """``d``'s :class:`~groundstation.crew.CrewState` for the other station processes."""
-        from groundstation.crew import CrewState
         if pose is not None:
             position = pose.position
         elif d.estimator is not None:
@@ -1254,7 +1254,6 @@ class Runtime:
     def serve_crew(self, session: Any = None) -> Any:
         """Share this process's drones with the other stations on zenoh, and keep clear of
         theirs (``gs/<drone>/crew``, groundstation/crew.py)."""
-        from groundstation.crew import CrewLink
         link = CrewLink(session if session is not None else self.zenoh_session(), self.crew, self.drone_loops,
                         self.clock.now)
         link.start()

@@ -34,7 +34,7 @@ from typing import Mapping
 
 from groundstation.config import ConfigError, load_raw
 from groundstation.frames import heading_of_enu_q
-from groundstation.kalman import constant_acceleration, predict3, update3, white_jerk_q  # noqa: F401 (white_jerk_q: tests)
+from groundstation.kalman import constant_acceleration, predict3, update3, white_jerk_q
 from groundstation.types import Pose, PoseFrame, Vec3, WorldState
 
 REASONS = ("nonfinite", "zero_quaternion", "non_unit_quaternion", "out_of_order", "teleport")

@@ -12,7 +12,8 @@ from filterpy.kalman import KalmanFilter
 from hypothesis import given, settings, strategies as st
 
 from groundstation.types import Pose
-from groundstation.world import TrackerConfig, _Track, white_jerk_q
+from groundstation.kalman import white_jerk_q
+from groundstation.world import TrackerConfig, _Track
 
 
 def reference(first: Pose, cfg: TrackerConfig) -> KalmanFilter:
