@@ -222,7 +222,7 @@ def direct_composition(shot: Shot, composition: Composition, framing: FramingCon
         else:
             value, label = framing.profiles[profile.value], profile.text
         specs.append(SubjectSpec(name=subject.name, screen=(framing.screen_x[x], y),
-                                 profile=value, profile_label=label))
+                                 profile=value, profile_label=label, profile_given=profile is not None))
 
     # Duration or speed (rule 9): both set tf; the later one is dropped.
     duration, speed = shot.duration_s, shot.speed_mps

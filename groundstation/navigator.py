@@ -18,7 +18,10 @@ The paper's four-stage loop, once per tick, as a pure function of the previous
    ``max_accel`` this tick. When that has no answer within ``max_speed`` (an actor
    walking towards the drone faster than it: the barrier asks for more than ``max_speed``
    along its normal), the projection is made again within ``escape_speed``: following
-   the goal never flies faster than ``max_speed``, fleeing a walker may;
+   the goal never flies faster than ``max_speed``, fleeing a walker may. Before the
+   projection, another drone in the way adds a :func:`sidestep` to the desired velocity
+   (reciprocal avoidance, ORCA's convention: each of the two passes to its own right), or
+   two drones swapping places head-on would brake face to face and wait for ever;
 4. the setpoint: position, velocity and course (where the camera must look: the goal's
    yaw, corrected for how far the drone lags behind the goal so the subjects stay where
    the goal put them).
@@ -75,6 +78,8 @@ class NavigatorConfig:
     actor_speed: float = 0.8
     escape_speed: float = 2.0
     min_separation: float = 1.5
+    sidestep_speed: float = 0.5
+    sidestep_range: float = 1.5
     obstacles: tuple[Box, ...] = ()
 
     @property
@@ -118,7 +123,7 @@ def navigator_config_from_table(table: Mapping) -> NavigatorConfig:
                 boxes.append(Box(low, high))
             kwargs[key] = tuple(boxes)
             continue
-        zero_ok = key in ("clearance_margin", "tracking_margin", "actor_speed")
+        zero_ok = key in ("clearance_margin", "tracking_margin", "actor_speed", "sidestep_speed")
         kwargs[key] = number(value, f"{where}.{key}", positive=not zero_ok)
         if zero_ok and kwargs[key] < 0:
             raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
@@ -354,10 +359,11 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
 
     Dykstra's projections onto the intersection give a candidate that meets the limits;
     when the barriers are not met to rounding (a thin intersection converges slowly), the
-    answer is the farthest point towards it from the velocity nearest ``current`` that
-    meets the barriers and the speed limit (a segment in a convex set: bisection). Returns
-    (velocity, met); ``met`` False when even that point is out of the acceleration limit's
-    reach (then the limits are kept and the barriers are not).
+    answer is the farthest point towards it (projected onto the barriers alone) from the
+    velocity nearest ``current`` that meets the barriers and the speed limit (a segment
+    in a convex set: bisection). Returns (velocity, met); ``met`` False when even that
+    point is out of the acceleration limit's reach (then the limits are kept and the
+    barriers are not).
     """
     dv = cfg.max_accel * dt
     vmax = cfg.max_speed if speed_limit is None else speed_limit
@@ -384,6 +390,13 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
     base = speed(base)
     if not (meets_limits(base) and meets_barriers(base)):
         return accel(speed(base)), False
+    # The candidate misses the barriers by Dykstra's last residue (a drone in a corner: the
+    # floor, a wall and another drone): projected onto the barriers alone (a polyhedron,
+    # quick), the segment from base lies inside them and only the limits cut it, instead
+    # of the residue stopping the drone where it is.
+    y = _dykstra(x, halves, meets_barriers, 4 * iterations)
+    if meets_barriers(y):
+        x = y
     lo, hi = 0.0, 1.0
     step = vec.sub(x, base)
     for _ in range(40):
@@ -394,6 +407,119 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
         else:
             hi = mid
     return vec.add(base, vec.scale(step, lo)), True
+
+
+# ---------------------------------------------------------------------------
+# Reciprocal avoidance between drones
+# ---------------------------------------------------------------------------
+
+
+def _room(p: Vec3, r: Vec3, lo: Vec3, hi: Vec3) -> float:
+    """How far (m) from ``p`` along the horizontal unit ``r`` the geofence goes on."""
+    room = math.inf
+    for i in (0, 1):
+        if r[i] > 1e-12:
+            room = min(room, (hi[i] - p[i]) / r[i])
+        elif r[i] < -1e-12:
+            room = min(room, (p[i] - lo[i]) / -r[i])
+    return room
+
+
+def sidestep(position: Vec3, velocity: Vec3, desired: Vec3, goal: Vec3,
+             drones: Mapping[str, tuple[Vec3, Vec3]], found: Collection[Barrier],
+             arena: ArenaConfig, cfg: NavigatorConfig) -> Vec3:
+    """The lateral velocity (m/s) added to ``desired`` (m/s) so that two drones in each
+    other's way pass instead of braking face to face: the barriers only brake, and two
+    drones swapping places exactly head-on stopped 1.75 m apart and waited for ever.
+
+    ORCA's convention (van den Berg et al., 2011), without its linear program: each drone
+    takes half of the avoidance and both turn the same way, each to its own right in the
+    horizontal plane (right of the line to the other drone), so the pair turns about its
+    midpoint and they pass; the barriers then slide them round each other. ``position``
+    (m) and ``velocity`` (m/s) are the drone's, ``goal`` (m) the goal's. Another drone
+    (``drones``: name -> (position m, velocity m/s)) counts when it is
+
+    - near: its barrier (``min_separation`` + ``tracking_margin`` about it) less than
+      ``cfg.sidestep_range`` (m) away;
+    - ahead and in the way: the line along ``desired`` runs into that sphere, and the goal
+      lies beyond its centre along that line (a goal on another drone is waited for at its
+      barrier, like a goal inside an actor, and one just behind it is reached round one
+      side to the nearest point of the sphere: no circling round it);
+    - met head-on (the relative velocity closes in and runs into the sphere) or blocking
+      (its barrier in ``found`` brakes ``desired``: the drone is stopped in front of it).
+
+    Each counts ``cfg.sidestep_speed`` x (1 - gap / sidestep_range) x (how squarely it is
+    in the way: full within half the sphere's radius of the line) x (how far the goal is
+    beyond it: full from the sphere's radius on), each factor at most 1, to the right of
+    it; to the left when the geofence leaves no room to pass it on the right at the drone's
+    height and more on the left (another drone hovering by a wall). The sum is at most
+    ``cfg.sidestep_speed``; each term is perpendicular to the line to its drone (it does
+    not close in on that one; the barriers keep the distance in any case). Zero when no
+    drone counts (a single drone, drones not in each other's way): then the navigator is
+    what it was without it. Plain floats: a few multiplications per other drone.
+    """
+    top = cfg.sidestep_speed
+    if top <= 0.0 or not drones:
+        return _ZERO
+    speed = vec.norm(desired)
+    if speed < 1e-6:
+        return _ZERO
+    u = vec.scale(desired, 1.0 / speed)
+    sphere = cfg.min_separation + cfg.tracking_margin
+    reach = cfg.sidestep_range
+    far = (sphere + reach) ** 2
+    sx = sy = 0.0
+    bounds = None
+    for name, (p, vd) in drones.items():
+        d = (p[0] - position[0], p[1] - position[1], p[2] - position[2])
+        dist2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+        if dist2 >= far or dist2 < 1e-18:
+            continue  # not near (most of them: this is all they cost)
+        along = vec.dot(d, u)
+        if along <= 0.0:
+            continue  # behind or beside the drone
+        miss = math.sqrt(max(0.0, dist2 - along * along))
+        if miss >= sphere:
+            continue  # the way ahead passes it by
+        beyond = vec.dot(vec.sub(goal, position), u) - along
+        if beyond <= 0.0:
+            continue  # the goal is before it, or on it: wait at its barrier
+        dist = math.sqrt(dist2)
+        w = vec.scale(d, 1.0 / dist)
+        vr = vec.sub(velocity, vd)
+        closing = vec.dot(vr, w)
+        vr2 = vec.dot(vr, vr)
+        head_on = closing > 1e-3 and dist2 * (vr2 - closing * closing) < sphere * sphere * vr2
+        if not head_on:
+            label = f"drone {name}"
+            if not any(b.name == label and vec.dot(desired, b.normal) < b.bound for b in found):
+                continue
+        h = math.hypot(w[0], w[1])
+        if h > 1e-9:
+            rx, ry = w[1] / h, -w[0] / h
+        else:  # straight above or below: the lower one to -x, the upper one to +x
+            rx, ry = (-1.0 if w[2] > 0.0 else 1.0), 0.0
+        # The side: the right, unless the geofence leaves no room there to pass it at this
+        # height, and more on the left. Measured across the way to the goal, which turns
+        # little while the drone slides round (across the line to the other drone it would
+        # turn with the slide, and the choice flip back and forth).
+        if bounds is None:
+            bounds = geofence_bounds(arena)
+        uh = math.hypot(u[0], u[1])
+        across = (u[1] / uh, -u[0] / uh, 0.0) if uh > 1e-6 else (rx, ry, 0.0)
+        need = math.sqrt(max(0.0, sphere * sphere - d[2] * d[2]))
+        right = _room(p, across, *bounds)
+        if right < need and _room(p, (-across[0], -across[1], 0.0), *bounds) > right:
+            rx, ry = -rx, -ry
+        weight = (min(1.0, 1.0 - (dist - sphere) / reach) * min(1.0, 2.0 * (1.0 - miss / sphere))
+                  * min(1.0, beyond / sphere))
+        sx += weight * rx
+        sy += weight * ry
+    n = math.hypot(sx, sy)
+    if n < 1e-12:
+        return _ZERO
+    k = top * min(1.0, n) / n
+    return (sx * k, sy * k, 0.0)
 
 
 # ---------------------------------------------------------------------------
@@ -433,7 +559,8 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     ``actor_radius`` (m; default ``arena.actor_radius``) is kept, plus
     ``cfg.keep_out``, from every body named in ``actors`` (default: the goal's
     subjects, ``goal.framing.subjects``; pass every actor's name); ``drones`` (name ->
-    (position, velocity)) are the other drones, kept ``cfg.min_separation`` away. A tick at or before
+    (position, velocity)) are the other drones, kept ``cfg.min_separation`` away and passed
+    on the right when in the way (:func:`sidestep`). A tick at or before
     ``state.t`` returns the state's own setpoint; a gap longer than ``cfg.max_dt`` is
     integrated as ``cfg.max_dt`` (with a warning).
     """
@@ -471,6 +598,18 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     # 3. Avoid, with priority: project onto the barriers and the limits.
     # no velocity this tick can be faster than the present one plus max_accel x dt
     found = barriers(x, world, names, radius, arena, cfg, dt, vec.norm(v) + cfg.max_accel * dt, drones)
+    if drones:
+        # another drone in the way: pass it on the right (both do), not brake before it
+        side = sidestep(x, v, desired, g, drones, found, arena, cfg)  # type: ignore[arg-type]
+        if side != _ZERO:
+            # the pull into the drones' barriers first goes (one pass of projections), or
+            # drones blocked by several others at once (four swapping across a circle)
+            # have it cancel the sidestep and stay blocked
+            labels = {f"drone {name}" for name in drones}
+            for b in found:
+                if b.name in labels and vec.dot(desired, b.normal) < b.bound:
+                    desired = _half_space(desired, b)
+            desired = _truncate(vec.add(desired, side), cfg.max_speed)
     v_new, met = safe_velocity(desired, v, found, cfg, dt)
     if not met and cfg.escape_speed > cfg.max_speed:
         # An actor walking at the drone faster than max_speed: flee up to escape_speed.

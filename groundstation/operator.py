@@ -61,7 +61,22 @@ class Control:
     args: tuple[Any, ...] = ()
 
 
-OperatorCommand = Union[Psl, Control]
+@dataclass(frozen=True)
+class Cast:
+    """Sentences no drone was named for: ``any: MS on A 34left`` (one) or ``cast: MS on A;
+    MS on B`` (several, ``;`` between them; in a script also a ``cast:`` block ended by
+    ``end``). The runtime gives each to the free drone best placed for it
+    (groundstation/casting.py :func:`~groundstation.casting.assign`); ``drone`` is only
+    whom the reply goes to when none could be chosen."""
+
+    drone: str
+    sentences: tuple[str, ...]
+    word: str = "cast"  # "any" | "cast"
+
+
+OperatorCommand = Union[Psl, Control, Cast]
+
+_CAST_PREFIX = re.compile(r"^\s*(any|cast)\s*:\s*(.*)$", re.I | re.S)
 
 #: control word -> (usage, what it does); the help text and the completer read it
 CONTROLS: dict[str, tuple[str, str]] = {
@@ -127,6 +142,9 @@ def parse_line(line: str, drones: Sequence[str], default_drone: str) -> Operator
     if not text:
         raise OperatorError("empty line")
     drone = default_drone
+    c = _CAST_PREFIX.match(text)
+    if c:
+        return _cast(c.group(1).lower(), c.group(2), drone)
     m = _DRONE_PREFIX.match(text)
     if m:
         drone = _known_drone(m.group(1), drones, "")
@@ -171,6 +189,25 @@ def parse_line(line: str, drones: Sequence[str], default_drone: str) -> Operator
     raise AssertionError(name)  # pragma: no cover - every control word is handled above
 
 
+def _cast(word: str, rest: str, drone: str) -> Cast:
+    """``any: SENTENCE`` or ``cast: S1; S2; ...``: each part must be a PSL sentence."""
+    parts = [p.strip() for p in rest.split(";")]
+    if not any(parts):
+        raise OperatorError(f"{word}: give a sentence, e.g. '{word}: MS on A 34left'")
+    if any(not p for p in parts):
+        raise OperatorError(f"{word}: an empty sentence between ';' (got {rest.strip()!r})")
+    if word == "any" and len(parts) > 1:
+        raise OperatorError(f"any: takes one sentence; for several say 'cast: {'; '.join(parts)}'")
+    for i, p in enumerate(parts, start=1):
+        if _DRONE_PREFIX.match(p) or _CAST_PREFIX.match(p):
+            raise OperatorError(f"{word}: sentence {i} ({p!r}) names a drone: the crew chooses the drone here")
+        try:
+            parse(p)
+        except PSLError as e:
+            raise OperatorError(f"{word}: sentence {i}: {e}") from None
+    return Cast(drone, tuple(parts), word)
+
+
 def _sentence(drone: str, text: str, word: str) -> Psl:
     """A PSL sentence, unless its first word can start none (then: unknown command)."""
     try:
@@ -188,6 +225,8 @@ def format_command(cmd: OperatorCommand) -> str:
     """The canonical line of a command, without its drone (what is sent to the Station)."""
     if isinstance(cmd, Psl):
         return cmd.sentence
+    if isinstance(cmd, Cast):
+        return f"{cmd.word}: {'; '.join(cmd.sentences)}"
     args = [f"{a:g}s" if cmd.name == "wait" else (f"{a:g}" if isinstance(a, float) else str(a)) for a in cmd.args]
     return " ".join([cmd.name, *args])
 
@@ -222,6 +261,8 @@ def help_text(topic: str = "") -> str:
         width = max(len(u) for u, _ in CONTROLS.values())
         lines += [f"  {usage:<{width}}  {what}" for usage, what in CONTROLS.values()]
         lines.append("Any other line is a PSL sentence for the drone's director, e.g. 'MS on A 34left screencenter'.")
+        lines.append("'any: SENTENCE' gives it to the free drone best placed for it; 'cast: S1; S2' several "
+                     "sentences to as many free drones at once (least travel).")
     lines.append("PSL: [cut to | then <movement> to] [angle] <size> [on] <actor> [modifiers] "
                  "[and <actor> ...] [over <actor>] [in 6s] [at 0.8 m/s]")
     for category, words in VOCABULARY.items():
@@ -303,11 +344,24 @@ def parse_script(text: str, source: str = "FILE") -> list[ScriptLine]:
     ``source:line``."""
     out: list[ScriptLine] = []
     last_at = -math.inf
+    block: list[str] | None = None  # the sentences of an open ``cast:`` block
+    block_at: tuple[float | None, int] = (None, 0)
     for lineno, raw in enumerate(text.splitlines(), start=1):
         body = raw.split("#", 1)[0].strip()
         if not body:
             continue
         where = f"{source}:{lineno}"
+        if block is not None:
+            if body.lower() in ("end", "end cast"):
+                if not block:
+                    raise ScriptError(f"{source}:{block_at[1]}: an empty cast: block")
+                out.append(ScriptLine(block_at[0], None, "cast: " + "; ".join(block), block_at[1]))
+                block = None
+            elif ";" in body or _CAST_PREFIX.match(body) or body.lower().startswith(("wait", "at ")):
+                raise ScriptError(f"{where}: inside a cast: block only sentences, one a line, then 'end'")
+            else:
+                block.append(body)
+            continue
         at = None
         m = _AT.match(body)
         if m:
@@ -321,6 +375,9 @@ def parse_script(text: str, source: str = "FILE") -> list[ScriptLine]:
             body = m.group(2).strip()
             if not body:
                 raise ScriptError(f"{where}: nothing after 'at {at:g}s:'")
+        if body.lower().rstrip() in ("cast:", "cast :"):
+            block, block_at = [], (at, lineno)
+            continue
         word, _, rest = body.partition(" ")
         wait = None
         if word.lower() == "wait":
@@ -335,6 +392,8 @@ def parse_script(text: str, source: str = "FILE") -> list[ScriptLine]:
         elif word.lower() in ("script", "quit"):
             raise ScriptError(f"{where}: '{word}' cannot be used inside a script")
         out.append(ScriptLine(at, wait, body, lineno))
+    if block is not None:
+        raise ScriptError(f"{source}:{block_at[1]}: the cast: block is not closed by 'end'")
     return out
 
 
@@ -686,7 +745,7 @@ def completions(station: Station, text: str) -> list[str]:
 
 
 __all__ = [
-    "Clock", "Control", "CONTROLS", "LoopClock", "OperatorCommand", "OperatorError", "Psl", "ScriptError",
+    "Cast", "Clock", "Control", "CONTROLS", "LoopClock", "OperatorCommand", "OperatorError", "Psl", "ScriptError",
     "ScriptLine", "completions", "execute_command", "format_command", "format_status", "help_text",
     "parse_line", "parse_script", "parse_seconds", "prompt_history", "psl_words", "read_script", "run_prompt",
     "run_script", "stdin_is_terminal",

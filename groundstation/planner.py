@@ -671,6 +671,16 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
     return current, warnings
 
 
+def final_placement(spec: ShotSpec, poses: Mapping[str, Pose], camera: Camera, cfg: PlannerConfig,
+                    arena: ArenaConfig, actors: Collection[str] = ()) -> Placement:
+    """Where a transition to ``spec`` ends against ``poses``: the shot's placement as the
+    rules above move it (the geofence, every actor's safety radius and ``clearance_margin``;
+    ``actors`` on top of the shot's subjects), i.e. what the drone will really hold."""
+    final = place(spec, poses, camera)
+    allowed, _ = _allowed(final, end_point(spec, final), spec, poses, camera, arena, cfg, tuple(actors), None)
+    return allowed
+
+
 # ---------------------------------------------------------------------------
 # Transitions
 # ---------------------------------------------------------------------------

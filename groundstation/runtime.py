@@ -28,7 +28,7 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Collection, Mapping, Sequence
 
 from groundstation import frames
 from groundstation.clock import Clock, ClockOffset, monotonic
@@ -43,6 +43,8 @@ from groundstation.framing.camera import (Camera, Orientation, camera_pose, exac
 from groundstation.framing.placement import PlacementError, eye_point
 from groundstation.psl import PSLError, parse
 from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
+from groundstation.casting import (Candidate, CastingError, CrewMember, Request, assign, conflicts, load_crew_config,
+                                   plan_crew, subject_points)
 from groundstation.crew import CrewBoard, CrewLink, CrewState, others
 from groundstation.types import AttitudeCommand, NavSetpoint, Pose, PoseFrame, ShotSpec, Vec3, WorldState
 from groundstation.world import Tracker, load_tracker_config
@@ -253,6 +255,9 @@ class DroneLoop:
         self.phase = "ground"  # ground | flying | landing
         self.sentence = ""
         self.spec: ShotSpec | None = None
+        #: the director's spec of the sentence; ``spec`` is the member of its family flown
+        #: among the other drones (groundstation/casting.py), the same when flying alone
+        self.spec_asked: ShotSpec | None = None
         self.transition: Any = None
         self.nav_state: Any = None
         self.hold_at: NavSetpoint | None = None
@@ -401,7 +406,7 @@ class DroneLoop:
             raise RuntimeError("position unknown")
         course = est.course if est is not None else pose.heading  # type: ignore[union-attr]
         self.hold_at = hover_setpoint(t, where, course)
-        self.spec, self.transition, self.sentence = None, None, ""
+        self.spec, self.transition, self.sentence, self.spec_asked = None, None, "", None
         return f"holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
 
     def direct(self, sentence: str, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
@@ -416,15 +421,43 @@ class DroneLoop:
         missing = [s.name for s in spec.subjects if s.name not in world.bodies or s.name in world.stale]
         if missing:
             raise RuntimeError(f"no fresh mocap of {', '.join(missing)}")
+        planned = self._planned(t, world, spec)
+        choice = st.place_crew(t, world, self, spec, planned)
+        flown = choice.spec if choice is not None else spec
+        notes = tuple(spec.warnings) + ((choice.message,) if choice is not None and choice.message else ())
+        self._fly(flown, t, world, pose, planned)
+        self.spec_asked, self.sentence = spec, sentence
+        self.warnings = notes
+        return sentence, notes
+
+    def _fly(self, spec: ShotSpec, t: float, world: WorldState, pose: Pose, planned: WorldState) -> None:
+        """Plan the transition from where the drone is to ``spec`` and fly it."""
         from groundstation.planner import plan_transition
-        tr = plan_transition(spec, self._planned(t, world, spec), pose, self.camera, t, st.planner_config,
-                             st.config.arena,
+        st = self.station
+        tr = plan_transition(spec, planned, pose, self.camera, t, st.planner_config, st.config.arena,
                              mode=st.interpolation, actors=st.actor_names(world),
                              camera_pitch=self._gimbal_pitch_now())
-        self.spec, self.transition, self.sentence = spec, tr, sentence
+        self.spec, self.transition = spec, tr
         self.hold_at = None
-        self.warnings = tuple(spec.warnings)
-        return sentence, tuple(spec.warnings)
+
+    def in_command(self) -> bool:
+        """Whether this station flies the drone now: in the air, streaming, the link up, the
+        supervisor letting it fly (a drone whose link or mocap failed is the autopilot's or
+        the supervisor's: the crew plans round it, never for it)."""
+        status = getattr(self.vehicle, "status", None)
+        return (self.phase == "flying" and self.stream is not None and self.stream_fault is None
+                and bool(getattr(status, "link_ok", False)) and not self._landing
+                and self.safety_label in ("ok", ""))
+
+    def refly(self, t: float, world: WorldState, spec: ShotSpec, why: str, message: str, free: bool) -> None:
+        """Fly another member of the sentence's family (the crew planner moved this drone)."""
+        pose = self.drone_pose(world)
+        if pose is None or self.spec_asked is None:
+            return
+        self._fly(spec, t, world, pose, self._planned(t, world, self.spec_asked))
+        self.warnings = tuple(self.spec_asked.warnings) + ((message,) if message else ())
+        self.station.event(self.name, "info" if free else "warning",
+                           f"re-planned ({why}): {message or 'back to the sentence’s own placement'}")
 
     # -- the tick -----------------------------------------------------------------
 
@@ -457,6 +490,8 @@ class DroneLoop:
                         self.estimator.step(t, self.last_command, seen)
                         command = self.program(t, pose, world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0)))
                     else:
+                        if self.spec_asked is not None and len(st.drone_loops) + len(st.crew.states) > 1:
+                            st.watch_crew(t, world)
                         setpoint, accel, goal = self._navigate(t, world)
                         if prof is not None:
                             t0 = time.perf_counter_ns()  # _navigate timed its own phases
@@ -661,6 +696,13 @@ class DroneLoop:
                 heads[s.name] = self.followed[s.name].heading
         return as_planned(world, heads, cfg.lead_s + self.control_config.dt)
 
+    def _planned_view(self, t: float, world: WorldState, spec: ShotSpec) -> WorldState:
+        """The world as this drone's planner frames it (:meth:`_planned`), read without
+        advancing its followed headings (another drone's planning asks)."""
+        from groundstation.planner import as_planned
+        heads = {s.name: self.followed[s.name].heading for s in spec.subjects if s.name in self.followed}
+        return as_planned(world, heads, self.station.planner_config.lead_s + self.control_config.dt)
+
     def _gimbal_pitch_now(self) -> float | None:
         """The camera's pitch a new transition starts from: the gimbal's report, else what
         it was asked, else the last goal's (a fixed mount has its own)."""
@@ -821,6 +863,9 @@ class Runtime:
         self.control_config: ControlConfig = load_control_config(config_dir)
         self.planner_config = load_planner_config(config_dir)
         self.navigator_config = load_navigator_config(config_dir)
+        self.crew_config = load_crew_config(config_dir)
+        self._crew_watched = -math.inf  # station s: the crew's placements last looked at
+        self._cast_to = ""  # the drone an any: line went to (its reply's drone)
         self.safety_config: SafetyConfig = load_safety_config(config_dir)
         self.actor_radius = config.arena.actor_radius
         self.interpolation = interpolation
@@ -912,6 +957,117 @@ class Runtime:
                   if b in wanted and b not in world.stale}
         return others(me, own, bodies, self.crew.fresh(t, exclude=self.drone_loops), known)
 
+    def crew_fixed(self, world: WorldState, t: float, exclude: Collection[str]) -> list[CrewMember]:
+        """The drones the crew planner does not move (groundstation/casting.py), each where
+        it is: this process's drones in the air but not shooting (hovering, landing: at
+        their hold point, else where the mocap or their estimator has them) and another
+        station's drones where the crew says they are; none in ``exclude``."""
+        out = []
+        for name, d in self.drone_loops.items():
+            if name in exclude or d.phase == "ground":
+                continue
+            pose = d.drone_pose(world)
+            where = pose.position if pose is not None else (
+                d.estimator.state().position if d.estimator is not None else None)
+            if d.hold_at is not None and d.phase == "flying":
+                where = d.hold_at.position
+            if where is not None:
+                out.append(CrewMember(name, where))
+        if self.drone_loops:
+            me = next(iter(self.drone_loops))
+            for name, (p, _) in self.other_drones(me, world, t).items():
+                if name not in self.drone_loops and name not in exclude:
+                    out.append(CrewMember(name, p))
+        return out
+
+    def _crew_requests(self, t: float, world: WorldState, new: DroneLoop | None = None,
+                       spec: ShotSpec | None = None, planned: WorldState | None = None) -> tuple[list, list]:
+        """The crew planner's inputs: a Request per drone of this process flying a shot (and
+        ``new`` with ``spec``), and every other drone as fixed (hovering, landing, another
+        station's)."""
+        requests, shooting = [], set()
+        for d in self.drone_loops.values():
+            if d is new:
+                requests.append(Request(d.name, spec, d.camera, planned.bodies))
+                shooting.add(d.name)
+            elif d.spec_asked is not None and d.in_command() and d.drone_pose(world) is not None and all(
+                    s.name in world.bodies and s.name not in world.stale for s in d.spec_asked.subjects):
+                view = d._planned_view(t, world, d.spec_asked)
+                requests.append(Request(d.name, d.spec_asked, d.camera, view.bodies, d.spec))
+                shooting.add(d.name)
+        return requests, self.crew_fixed(world, t, shooting)
+
+    def place_crew(self, t: float, world: WorldState, d: DroneLoop, spec: ShotSpec, planned: WorldState) -> Any:
+        """Place ``d``'s new shot among the crew (groundstation/casting.py
+        :func:`~groundstation.casting.plan_crew`): this process's other drones holding shots
+        may move within their own families to make room (each is re-planned, and says
+        so); the others stay. ``d``'s CrewChoice, or None when it flies alone."""
+        requests, fixed = self._crew_requests(t, world, d, spec, planned)
+        if len(requests) == 1 and not fixed:
+            return None
+        choices = self._plan_crew(requests, fixed, world)
+        for r in requests:
+            other = self.drone_loops[r.name]
+            if other is not d and choices[r.name].spec != other.spec:
+                c = choices[r.name]
+                other.refly(t, world, c.spec, f"making room for {d.name}", c.message, c.free)
+        self._crew_watched = t
+        return choices[d.name]
+
+    def _plan_crew(self, requests: list, fixed: list, world: WorldState) -> dict:
+        return plan_crew(requests, fixed, self.crew_config, self.config.arena, self.planner_config,
+                         separation=self.navigator_config.min_separation, actors=self.actor_names(world))
+
+    def watch_crew(self, t: float, world: WorldState) -> None:
+        """Every ``replan_period_s`` (crew.toml) while drones of this process hold shots
+        among others: when a placement held is no longer free (a drone came into an image,
+        or too close, as the actors moved or a drone landed), place the crew again, and move
+        the drones whose member changed, only if that leaves fewer drones in each other's
+        way. A free placement stays: no camera wanders back when a drone lands."""
+        if t - self._crew_watched < self.crew_config.replan_period_s:
+            return
+        self._crew_watched = t
+        requests, fixed = self._crew_requests(t, world)
+        if not requests or (len(requests) == 1 and not fixed):
+            return
+        if any(self.drone_loops[r.name].progress is not None and self.drone_loops[r.name].progress < 1.0
+               for r in requests):
+            return  # a drone on its way: its transition is planned among the others already
+        now = self._held_conflicts(requests, fixed, world)
+        if now == 0:
+            return
+        choices = self._plan_crew(requests, fixed, world)
+        after = sum(not c.free for c in choices.values())
+        if after >= now:
+            return
+        for r in requests:
+            d = self.drone_loops[r.name]
+            c = choices[r.name]
+            if c.spec != d.spec:
+                d.refly(t, world, c.spec, "a drone in the way", c.message, c.free)
+
+    def _held_conflicts(self, requests: list, fixed: list, world: WorldState) -> int:
+        """How many of the drones holding shots have another in the way now."""
+        from groundstation.planner import final_placement
+        radius = self.crew_config.drone_radius + self.crew_config.image_margin
+        held = []
+        for r in requests:
+            d = self.drone_loops[r.name]
+            try:
+                pl = final_placement(d.spec, r.poses, d.camera, self.planner_config, self.config.arena,
+                                     self.actor_names(world))
+            except PlacementError:
+                continue
+            held.append(CrewMember(r.name, pl.position, pl.position, pl.orientation, d.camera,
+                                   subject_points(d.spec, r.poses)))
+        bad = 0
+        for m in held:
+            others = [o for o in held if o is not m] + list(fixed)
+            c = conflicts(m.eye, m.orientation, m.camera, m.subjects, others, radius,
+                          self.navigator_config.min_separation)
+            bad += not c.free
+        return bad
+
     def scene(self) -> Scene:
         t = self.clock.now()
         world = self.world(t)
@@ -950,12 +1106,14 @@ class Runtime:
             return self._reply(False, str(exc), target, text)
         try:
             message, warnings = await self._run_command(cmd)
-        except (PSLError, DirectorError, PlacementError, ConfigError) as exc:
+        except (PSLError, DirectorError, PlacementError, ConfigError, CastingError) as exc:
             return self._reply(False, str(exc), getattr(cmd, "drone", target), text)
         except Exception as exc:  # noqa: BLE001 - a refused command is a reply, never a crash
             return self._reply(False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, RuntimeError)
                                else str(exc), getattr(cmd, "drone", target), text)
         who = cmd.args[0] if isinstance(cmd, Control) and cmd.name == "drone" else getattr(cmd, "drone", target)
+        if self._cast_to:
+            who, self._cast_to = self._cast_to, ""
         return self._reply(True, message, who, text, warnings)
 
     def _reply(self, ok: bool, message: str, drone: str, line: str, warnings: Sequence[str] = ()) -> Reply:
@@ -969,9 +1127,11 @@ class Runtime:
         return r
 
     async def _run_command(self, cmd: Any) -> tuple[str, tuple[str, ...]]:
-        from groundstation.operator import Control, Psl
+        from groundstation.operator import Cast, Control, Psl
         t = self.clock.now()
         world = self.world(t)
+        if isinstance(cmd, Cast):
+            return self._cast(cmd, t, world)
         if isinstance(cmd, Psl):
             d = self.drone_loops[cmd.drone]
             if d.phase != "flying":
@@ -1038,6 +1198,52 @@ class Runtime:
             self.event(d.name, "error", "KILLED: motors stopped by the operator")
             return "motors stopped", ()
         raise RuntimeError(f"{name}: not a runtime command")
+
+    def _cast(self, cmd: Any, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
+        """``any:`` / ``cast:``: each sentence to a free drone of this process (flying, no
+        shot), least total travel to the shots' placements, a path across another
+        camera's line of sight costing more (groundstation/casting.py :func:`assign`);
+        then each is directed as if typed for that drone. Nothing is flown unless every
+        sentence is valid and has a drone."""
+        from groundstation.planner import final_placement
+        free = [d for d in self.drone_loops.values()
+                if d.phase == "flying" and d.spec_asked is None and d.drone_pose(world) is not None]
+        busy = {d.name: d.sentence for d in self.drone_loops.values() if d.spec_asked is not None}
+        if len(free) < len(cmd.sentences):
+            why = "; ".join(f"{n} flies {s!r}" for n, s in busy.items()) or "none is flying"
+            raise CastingError(f"{cmd.word}: {len(cmd.sentences)} sentence{'s' if len(cmd.sentences) > 1 else ''} "
+                               f"for {len(free)} free drone{'s' if len(free) != 1 else ''} "
+                               f"({', '.join(d.name for d in free) or 'none'}; {why}): land, hold or name one")
+        specs = []
+        for i, sentence in enumerate(cmd.sentences, start=1):
+            spec = direct(parse(sentence), self.config.framing, list(self.actor_names(world)))
+            missing = [s.name for s in spec.subjects if s.name not in world.bodies or s.name in world.stale]
+            if missing:
+                raise RuntimeError(f"{cmd.word}: sentence {i}: no fresh mocap of {', '.join(missing)}")
+            specs.append(spec)
+        shooting = []
+        for d in self.drone_loops.values():
+            if d.spec is not None and d.phase == "flying":
+                try:
+                    pl = final_placement(d.spec, world.bodies, d.camera, self.planner_config, self.config.arena,
+                                         self.actor_names(world))
+                except PlacementError:
+                    continue
+                shooting.append(CrewMember(d.name, pl.position, pl.position, pl.orientation, d.camera,
+                                           subject_points(d.spec, world.bodies)))
+        names = assign(specs, [Candidate(d.name, d.drone_pose(world).position, d.camera) for d in free],
+                       world.bodies, shooting, self.crew_config)
+        parts, notes = [], []
+        for sentence, name in zip(cmd.sentences, names):
+            _, warnings = self.drone_loops[name].direct(sentence, t, world)
+            parts.append(f"{name}: {sentence}")
+            notes += [f"{name}: {w}" for w in warnings]
+            self.event(name, "info", f"{cmd.word}: {sentence!r} given to {name}")
+        if len(names) == 1:
+            self._cast_to = names[0]
+            return f"{cmd.sentences[0]} (given to {names[0]}, the free drone best placed for it)", \
+                tuple(w.split(": ", 1)[1] for w in notes)
+        return "; ".join(parts), tuple(notes)
 
     def _describe(self, cmd: Any) -> str:
         tel = self.telemetry(cmd.drone) if getattr(cmd, "drone", None) else None

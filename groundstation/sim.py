@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from groundstation.config import ConfigError, load_config
+from groundstation.framing.camera import blocks_sight, sphere_in_image
 from groundstation.framing.placement import eye_point
 from groundstation.runtime import (Clock, DroneConfig, Runtime, checked_ui_options, connect_station,
                                    default_log_path, load_station_config)
@@ -73,6 +74,20 @@ class Collector:
     min_drone_distance: float = math.inf
     #: each drone's own figures (a Collector per drone; None in a drone's own)
     per_drone: dict | None = field(default_factory=dict)
+    #: shooting ticks (a shot held: its transition ended) and those whose camera, as
+    #: mounted, saw another drone (its crew.toml drone_radius ball, wherever it was:
+    #: flying, landing or on the floor), and those with another drone between the camera
+    #: and a subject's eye point; the drones seen, by name; the same while moving to a shot
+    ticks_shooting: int = 0
+    ticks_drone_in_frame: int = 0
+    ticks_occluded: int = 0
+    ticks_moving: int = 0
+    ticks_moving_drone_in_frame: int = 0
+    drones_seen: dict = field(default_factory=dict)
+    crew: bool = False  # more than one drone flew
+    #: while this drone was airborne, the closest each other drone came (m, mocap
+    #: positions, the other wherever it was: flying, landing, on the floor)
+    closest: dict = field(default_factory=dict)
 
     def __call__(self, tel: Telemetry, rt: Runtime) -> None:
         self.t_first = tel.t if self.t_first is None else self.t_first
@@ -88,12 +103,17 @@ class Collector:
         if not airborne:
             return
         p = tel.position
-        if self.per_drone is not None and len(rt.drone_loops) > 1:
+        if len(rt.drone_loops) > 1:
             world = rt.world(tel.t)
             for other in rt.drone_loops.values():
                 pose = world.bodies.get(other.cfg.body)
-                if other is not d and other.phase == "flying" and pose is not None and pose.position[2] > 0.3:
-                    self.min_drone_distance = min(self.min_drone_distance, math.dist(p, pose.position))
+                if other is d or pose is None:
+                    continue
+                gap = math.dist(p, pose.position)
+                if self.per_drone is None:
+                    self.closest[other.name] = min(self.closest.get(other.name, math.inf), gap)
+                elif other.phase == "flying" and pose.position[2] > 0.3:
+                    self.min_drone_distance = min(self.min_drone_distance, gap)
         half_x, half_y = self.arena[0] / 2, self.arena[1] / 2
         if abs(p[0]) > half_x or abs(p[1]) > half_y or p[2] > self.arena[2]:
             self.left_arena = True
@@ -108,6 +128,9 @@ class Collector:
         if tel.shot and tel.in_frame is not None:
             self.ticks_with_shot += 1
             self.ticks_in_frame += bool(tel.in_frame)
+            if len(rt.drone_loops) > 1 and d.camera_seen is not None:
+                self.crew = True
+                self._crew_view(tel, rt, d, world)
             if tel.framing_error is not None:
                 self.framing_errors.append(tel.framing_error)
                 if tel.shot_progress is None or tel.shot_progress >= 1.0:
@@ -116,6 +139,31 @@ class Collector:
                 self.aim_errors.append(tel.aim_error_deg)
             if tel.plan_framing_error is not None:
                 self.plan_errors.append(tel.plan_framing_error)
+
+
+    def _crew_view(self, tel: Telemetry, rt: Runtime, d: Any, world: Any) -> None:
+        """Whether this shot tick's image holds another drone, or one hides a subject."""
+        radius = rt.crew_config.drone_radius
+        subjects = [eye_point(world.bodies[s.name]) for s in d.spec.subjects if s.name in world.bodies] \
+            if d.spec is not None else []
+        seen = hidden = False
+        for other in rt.drone_loops.values():
+            pose = world.bodies.get(other.cfg.body)
+            if other is d or pose is None:
+                continue
+            if sphere_in_image(d.camera, tel.position, d.camera_seen, pose.position, radius):
+                seen = True
+                if tel.shot_progress is None or tel.shot_progress >= 1.0:
+                    self.drones_seen[other.name] = self.drones_seen.get(other.name, 0) + 1
+            if any(blocks_sight(tel.position, s, pose.position, radius) for s in subjects):
+                hidden = True
+        if tel.shot_progress is None or tel.shot_progress >= 1.0:
+            self.ticks_shooting += 1
+            self.ticks_drone_in_frame += seen
+            self.ticks_occluded += hidden
+        else:
+            self.ticks_moving += 1
+            self.ticks_moving_drone_in_frame += seen
 
 
 def _rms(xs: Sequence[float]) -> float | None:
@@ -144,6 +192,15 @@ def _figures(c: Collector) -> dict:
         "left_arena": c.left_arena,
         "tracking_error_rms_m": _rms(c.tracking_errors),
         "max_speed_mps": c.max_speed,
+        # several drones: the share of shooting ticks (a shot held) with another drone in the
+        # image, or between the camera and a subject; the same while moving to a shot (None
+        # with one drone)
+        "drone_in_frame_ratio": (c.ticks_drone_in_frame / c.ticks_shooting) if c.ticks_shooting and c.crew else None,
+        "occlusion_ratio": (c.ticks_occluded / c.ticks_shooting) if c.ticks_shooting and c.crew else None,
+        "drone_in_frame_ratio_moving": (c.ticks_moving_drone_in_frame / c.ticks_moving)
+        if c.ticks_moving and c.crew else None,
+        "shooting_ticks": c.ticks_shooting if c.crew else None,
+        "drones_seen_ticks": dict(c.drones_seen) if c.crew else None,
     }
 
 
@@ -161,8 +218,12 @@ def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
     for name, d in rt.drone_loops.items():
         mine = (c.per_drone or {}).get(name)
         figures = _figures(mine) if mine is not None else _figures(Collector(c.arena, c.actor_radius, c.rate_hz))
+        pose = rt.world(rt.clock.now()).bodies.get(d.cfg.body)
         drones[name] = {**figures, "deadline_misses": d.stats.deadline_misses,
-                        "jitter_p99_ms": _p99(d.stats.lateness) * 1000.0, "ticks": d.stats.ticks}
+                        "jitter_p99_ms": _p99(d.stats.lateness) * 1000.0, "ticks": d.stats.ticks,
+                        "closest_drones_m": dict(mine.closest) if mine is not None else {},
+                        "phase": d.phase, "shot": d.sentence,
+                        "position": list(pose.position) if pose is not None else None}
     return {
         **_figures(c),
         "min_drone_distance_m": None if math.isinf(c.min_drone_distance) else c.min_drone_distance,
@@ -368,12 +429,13 @@ async def run_simulation(scenario: str, *, script: str | None, speed: float, see
 
 async def run_lockstep(scenario: str, *, script: str | None = None, seed: int = 0, config_dir: str | None = None,
                        log_path: str | Path | None = None, take: str | None = None,
-                       interpolation: str = "framing") -> dict:
+                       interpolation: str = "framing", faults: Sequence[tuple[float, str]] = ()) -> dict:
     """The same flight in ONE process on virtual time (run it with
     :func:`groundstation.clock.run_virtual`): the world's SITLs and NatNet fake on this
     loop, still over loopback sockets, the clock jumping from timer to timer. Nothing
     depends on the machine's speed or load, so the same take, script and seed give the same
-    setpoints, tick for tick."""
+    setpoints, tick for tick. ``faults``: (s after the script starts, a fault line of
+    fakes/world.py, e.g. ``link D2 down``); their answers are in the summary's ``faults``."""
     from groundstation.fakes.actors import load_scenario
     from groundstation.fakes.world import World
     from groundstation.operator import parse_script, run_script
@@ -406,9 +468,23 @@ async def run_lockstep(scenario: str, *, script: str | None = None, seed: int = 
             sim.runtime, sim.scenario, sim.clock = rt, sc, clock
             await sim.wait_for_mocap()
             text = sc.script if script is None else script
-            replies = await run_script(rt, parse_script(text, f"{sc.name} script"), clock)
+            answers: list[str] = []
+
+            async def inject() -> None:
+                t0 = clock.now()
+                for at, line in sorted(faults):
+                    await clock.sleep(t0 + at - clock.now())
+                    answers.append(f"{clock.now() - t0:.2f} {line}: {world.control(line)}")
+                    rt.event(None, "warning", f"fault injected: {line}")
+
+            injector = asyncio.get_running_loop().create_task(inject())
+            try:
+                replies = await run_script(rt, parse_script(text, f"{sc.name} script"), clock)
+            finally:
+                injector.cancel()
             out = summarize(collector, rt, 1.0)
             out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message} for r in replies]
+            out["faults"] = answers
         finally:
             await rt.stop()
             mocap.cancel()

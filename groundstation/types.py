@@ -235,6 +235,9 @@ class SubjectSpec:
     screen: tuple[float, float]
     profile: float | None = None
     profile_label: str = ""
+    #: False when the profile is the director's default (a one-subject shot the sentence
+    #: gave no profile): the crew planner may then turn the camera round the subject
+    profile_given: bool = True
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,8 @@ from groundstation.psl import PSLError, parse
 from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
 from groundstation.types import Pose
 from groundstation.ui.view import (
+    CREW_COLUMNS,
+    CREW_SHOT_CHARS,
     CommandHistory,
     FramePump,
     UiError,
@@ -38,6 +40,7 @@ from groundstation.ui.view import (
     project_actors,
     resample_path,
     rotation_from_euler_zxy,
+    shorten,
 )
 
 # --- a small simulated station ----------------------------------------------------------
@@ -47,10 +50,13 @@ class FakeStation:
     """A Station whose drones fly first-order kinematics (speed and yaw-rate limited) to the
     real placement of the PSL sentence they were given. Not the runtime: a plant for UI tests."""
 
-    def __init__(self, n_drones: int = 1, telemetry_hz: float = 50.0, actors=("A", "B")):
+    def __init__(self, n_drones: int = 1, telemetry_hz: float = 50.0, actors=("A", "B"), late: int = 0):
         self.cfg = load_config()
         self.cam = self.cfg.camera()
         self._drones = [f"D{i + 1}" for i in range(n_drones)]
+        # the last ``late`` drones are not heard until the line "enter" (as ``remote --ui``
+        # hears another station's drones after its page was built)
+        self._late = self._drones[n_drones - late:] if late else []
         self._selected = self._drones[0]
         self.rate = telemetry_hz
         self.t = 0.0
@@ -71,7 +77,7 @@ class FakeStation:
     # Station protocol
     @property
     def drones(self):
-        return tuple(self._drones)
+        return tuple(d for d in self._drones if d not in self._late)
 
     @property
     def actors(self):
@@ -82,7 +88,7 @@ class FakeStation:
         return self._selected
 
     def telemetry(self, drone):
-        return self.latest.get(drone)
+        return None if drone in self._late else self.latest.get(drone)
 
     def view(self, d) -> CameraView:
         s = self.state[d]
@@ -94,8 +100,8 @@ class FakeStation:
                      actors={n: p.position for n, p in self.actor_poses.items()},
                      actor_headings={n: p.heading for n, p in self.actor_poses.items()},
                      actor_radius=self.cfg.arena.actor_radius,
-                     cameras=tuple(self.view(d) for d in self._drones),
-                     paths={d: s["path"] for d, s in self.state.items() if s["path"]})
+                     cameras=tuple(self.view(d) for d in self.drones),
+                     paths={d: s["path"] for d, s in self.state.items() if s["path"] and d not in self._late})
 
     async def execute(self, line, drone=None):
         self.executed.append(line)
@@ -103,8 +109,11 @@ class FakeStation:
         if ":" in text.split(" ")[0]:
             head, _, text = text.partition(":")
             drone, text = head.strip(), text.strip()
+        if text == "enter":
+            heard, self._late = self._late, []
+            return Reply(True, f"heard {', '.join(heard) or 'nobody new'}", line=line)
         d = drone or self._selected
-        if d not in self.state:
+        if d not in self.state or d in self._late:
             return Reply(False, f"unknown drone {d!r} (known: {', '.join(self._drones)})", line=line)
         s = self.state[d]
         word, _, rest = text.partition(" ")
@@ -131,7 +140,7 @@ class FakeStation:
             s.update(armed=False, mode="KILLED", goal=None, spec=None)
             return Reply(True, "motors cut", d, line)
         if word == "drone":
-            if rest not in self.state:
+            if rest not in self.drones:
                 return Reply(False, f"unknown drone {rest!r} (known: {', '.join(self._drones)})", line=line)
             self._selected = rest
             return Reply(True, "selected", rest, line)
@@ -320,6 +329,132 @@ def test_build_frame_without_telemetry_or_camera():
     assert f["drones"]["D1"]["position"] == [1.0, 2.0, 3.0]
 
 
+# --- several drones: the crew table (issue 16) ----------------------------------------------
+
+
+def _crew_figures_match(row, tel):
+    assert row["heard"] and row["drone"] == tel.drone
+    for k in ("mode", "armed", "safety", "link_ok", "mocap_ok", "shot", "in_frame"):
+        assert row[k] == getattr(tel, k), k
+    for k in ("shot_progress", "framing_error", "battery"):
+        want = getattr(tel, k)
+        assert (row[k] is None) if want is None else row[k] == pytest.approx(want), k
+
+
+def test_the_crew_table_has_a_row_per_drone_with_its_own_figures():
+    """Two drones on two shots: a row each, from each drone's own telemetry, the selected
+    one marked; selecting D2 moves the mark, the preview and the monitor to D2, and every
+    drone keeps its frustum in the scene."""
+    st_ = FakeStation(n_drones=2)
+    asyncio.run(st_.execute("MS on A 34left screencenter"))
+    asyncio.run(st_.execute("D2: CU on B screenleft"))
+    for _ in range(150):  # 3 s: both nearly there, their actors in frame
+        st_.step(0.02)
+    st_.state["D2"]["battery"] = 0.42
+    st_.step(0.0)
+    pump = FramePump(st_)
+    f = pump.next_frame()
+    crew = f["crew"]
+    assert [r["drone"] for r in crew] == ["D1", "D2"] and [r["selected"] for r in crew] == [True, False]
+    for row in crew:
+        _crew_figures_match(row, st_.telemetry(row["drone"]))
+    d1, d2 = crew
+    assert d1["shot"] == "MS on A 34left screencenter" and d2["shot"] == "CU on B screenleft"
+    assert 0.0 < d2["shot_progress"] < 1.0 and d2["battery"] == pytest.approx(0.42)
+    assert d1["in_frame"] is d2["in_frame"] is True and 0.0 < d2["framing_error"] < d1["framing_error"]
+    assert d1["shot_progress"] < d2["shot_progress"]
+    # the texts the page shows, made here (the page only draws them)
+    assert len(d1["cells"]) == len(d1["warn"]) == len(CREW_COLUMNS)
+    cell = {k: dict(zip((c for c, _ in CREW_COLUMNS), r["cells"])) for k, r in (("D1", d1), ("D2", d2))}
+    assert cell["D1"]["drone"] == "D1" and cell["D1"]["mode"] == "GUIDED armed"
+    assert cell["D1"]["shot"] == "MS on A 34left scre…" and len(cell["D1"]["shot"]) == CREW_SHOT_CHARS
+    assert cell["D2"]["shot"] == "CU on B screenleft" and cell["D2"]["battery"] == "42 %"
+    assert cell["D2"]["progress"] == f"{100 * d2['shot_progress']:.0f} %"
+    assert cell["D1"]["framing"] == f"yes {d1['framing_error']:.3f}" and cell["D1"]["links"] == "ok / ok"
+    assert not any(d1["warn"]) and not any(d2["warn"])
+    assert set(f["cameras"]) == {"D1", "D2"}  # a frustum per drone, not only the selected one's
+    assert f["monitor"]["shot"] == d1["shot"]
+
+    r = asyncio.run(st_.execute("drone D2"))
+    assert r.ok
+    st_.step(0.02)
+    f = pump.next_frame()
+    assert f["selected"] == "D2" and [r["selected"] for r in f["crew"]] == [False, True]
+    assert f["preview"] == preview_camera(st_.view("D2")) and f["monitor"]["shot"] == "CU on B screenleft"
+    assert set(f["cameras"]) == {"D1", "D2"}
+
+
+def test_a_crew_row_flags_what_needs_the_operator_and_a_drone_not_heard_yet():
+    sc = Scene(t=0.0, arena=(8.0, 6.0, 3.0))
+    bad = Telemetry(t=1.0, drone="D1", mode="HOLD", armed=True, link_ok=False, mocap_ok=True, safety="link-lost",
+                    in_frame=False, framing_error=0.61, battery=float("nan"), shot="MS on A", shot_progress=1.0)
+    f = build_frame("D2", ["D1", "D2"], {"D1": bad, "D2": None}, sc)
+    d1, d2 = f["crew"]
+    cell = dict(zip((c for c, _ in CREW_COLUMNS), d1["cells"]))
+    warn = {c for (c, _), w in zip(CREW_COLUMNS, d1["warn"]) if w}
+    assert warn == {"safety", "links", "framing"}
+    assert cell["links"] == "LOST / ok" and cell["framing"] == "OUT 0.610" and cell["battery"] == "-"
+    assert cell["progress"] == "100 %" and d1["battery"] is None
+    assert d2 == {**d2, "drone": "D2", "selected": True, "heard": False} and d2["cells"][1] == "no telemetry"
+    assert shorten("MS  on A\n34left") == "MS on A 34left" and shorten("abcdef", 4) == "abc…"
+
+
+class _Bus:
+    """Enough of a zenoh session for RemoteStation: subscriptions and samples, no network."""
+
+    def __init__(self):
+        self.subs = []
+
+    def declare_subscriber(self, key, callback):
+        self.subs.append((key, callback))
+        return type("Sub", (), {"undeclare": lambda self: None})()
+
+    def deliver(self, key, payload: bytes):
+        sample = type("Sample", (), {"key_expr": key, "payload": type("P", (), {"to_bytes": lambda self: payload})()})()
+        for pattern, cb in self.subs:
+            head, _, tail = pattern.partition("*")
+            if key.startswith(head) and key.endswith(tail):
+                cb(sample)
+
+
+def test_the_crew_of_two_stations_heard_by_remote_ui():
+    """``remote --ui``: the page's frames from the RemoteStation that merges what two station
+    processes publish (a drone each): a crew row and a frustum per drone, and selecting the
+    other station's drone points the preview at its camera."""
+    import json
+
+    from groundstation.remote import RemoteStation
+
+    home = FakeStation(n_drones=2)
+    asyncio.run(home.execute("D2: MS on B"))
+    for _ in range(20):
+        home.step(0.02)
+
+    async def body():
+        bus = _Bus()
+        remote = RemoteStation(bus, timeout=1.0)
+        remote.start()
+        scene = home.scene()
+        for station, drone in (("hostA", "D1"), ("hostB", "D2")):
+            bus.deliver(f"gs/{drone}/telemetry", home.telemetry(drone).to_json())
+            part = replace(scene, cameras=tuple(c for c in scene.cameras if c.drone == drone),
+                           paths={k: v for k, v in scene.paths.items() if k == drone})
+            bus.deliver(f"gs/scene/{station}", json.dumps(part.to_dict()).encode())
+        await asyncio.sleep(0.01)  # the callbacks are handed to the loop
+        pump = FramePump(remote)
+        first = pump.next_frame()
+        r = await remote.execute("drone D2")
+        return first, r, pump.next_frame()
+
+    first, r, second = asyncio.run(body())
+    assert [row["drone"] for row in first["crew"]] == ["D1", "D2"] and first["selected"] == "D1"
+    for row in first["crew"]:
+        _crew_figures_match(row, home.telemetry(row["drone"]))
+    assert first["crew"][1]["shot"] == "MS on B" and set(first["cameras"]) == {"D1", "D2"}
+    assert r.ok and second["selected"] == "D2" and [row["selected"] for row in second["crew"]] == [False, True]
+    assert second["preview"]["position"] == pytest.approx(list(home.view("D2").position))
+
+
 # --- interpreter helpers ------------------------------------------------------------------
 
 
@@ -467,6 +602,7 @@ def _serve_main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="tests/test_ui.py serve")
     p.add_argument("--port", type=int, required=True)
     p.add_argument("--drones", type=int, default=1)
+    p.add_argument("--late", type=int, default=0, help="of them, not heard until the line 'enter'")
     p.add_argument("--rate", type=float, default=50.0)
     p.add_argument("--token", default=None)
     p.add_argument("--host", default="127.0.0.1")
@@ -477,7 +613,7 @@ def _serve_main(argv: list[str]) -> int:
     from groundstation.ui import serve_ui
 
     async def main():
-        station = FakeStation(a.drones, a.rate)
+        station = FakeStation(a.drones, a.rate, late=a.late)
         runner = asyncio.ensure_future(station.run())
         try:
             await serve_ui(station, host=a.host, port=a.port, token=a.token,

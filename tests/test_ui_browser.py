@@ -286,6 +286,61 @@ def test_five_drones_at_50_hz_stay_responsive(browser):
         assert errors == [] and s["errors"] == []
 
 
+def api_state(port: int) -> dict:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/state", timeout=5) as r:
+        return json.load(r)
+
+
+def crew_rows(page) -> list[dict]:
+    """The crew table as the page shows it: each row's data-gs, cells and highlight."""
+    return page.evaluate("""() => [...document.querySelectorAll('[data-gs="crew"] tbody tr')].map((tr) => ({
+        gs: tr.dataset.gs, cells: [...tr.children].map((td) => td.textContent),
+        selected: tr.classList.contains('gs-crew-selected')}))""")
+
+
+def frusta(page) -> dict:
+    """Where the scene panel draws each drone's frustum (position, visible)."""
+    return page.evaluate("""() => { const c = getElement(gs.ids.overview); const out = {};
+        for (const [d, id] of Object.entries(gs.ids.objects.overview.frustum)) { const o = c.objects.get(id);
+          if (o && o.mesh && !o.ready_promise) out[d] = [o.mesh.position.toArray(), o.mesh.visible]; }
+        return out; }""")
+
+
+def test_the_crew_table_shows_every_drone_and_a_click_selects_one(browser):
+    """Two drones, then a third heard after the page was built (as ``remote --ui`` hears
+    another station's): a crew row and a frustum each; a click on D2's row selects D2 as the
+    drone selector does, and the preview follows it."""
+    port = free_port()
+    with served([sys.executable, "tests/test_ui.py", "serve", "--port", str(port), "--drones", "3", "--late", "1"],
+                port, "ui_crew.log"), open_page(browser, f"http://127.0.0.1:{port}/") as (page, errors):
+        rows = crew_rows(page)
+        assert [r["gs"] for r in rows] == ["crew-D1", "crew-D2"] and [r["selected"] for r in rows] == [True, False]
+        assert rows[1]["cells"] == state(page)["frame"]["crew"][1]["cells"] and rows[1]["cells"][0] == "D2"
+        page.click('[data-gs="crew-D2"]')
+        wait_for(page, lambda s: s["frame"]["selected"] == "D2", 10, "D2 selected by its crew row")
+        assert api_state(port)["selected"] == "D2" and page.evaluate("gs.state.lastReply.line") == "drone D2"
+        time.sleep(0.3)
+        s = state(page)
+        assert s["camera"]["position"] == pytest.approx(s["frame"]["cameras"]["D2"]["position"], abs=0.05)
+        assert [r["selected"] for r in crew_rows(page)] == [False, True]
+        assert "D2" in page.locator('[data-gs="drone"]').inner_text()  # the selector follows too
+
+        assert say(page, "enter")["ok"]  # D3 is heard now
+        page.wait_for_function("document.querySelectorAll('[data-gs=\"crew\"] tbody tr').length === 3", timeout=5000)
+        s = wait_for(page, lambda s: len(frusta(page)) == 3 and "D3" in s["frame"]["cameras"], 10, "D3 drawn")
+        for d, (pos, visible) in frusta(page).items():  # a frustum per drone, at its camera
+            assert visible and pos == pytest.approx(s["frame"]["cameras"][d]["position"], abs=0.05), d
+        page.click('[data-gs="drone"]')
+        page.click('.q-menu .q-item:has-text("D3")')
+        wait_for(page, lambda s: s["frame"]["selected"] == "D3", 10, "D3 selected from the controls")
+        time.sleep(0.3)
+        s = state(page)
+        assert s["camera"]["position"] == pytest.approx(s["frame"]["cameras"]["D3"]["position"], abs=0.05)
+        assert [r["selected"] for r in crew_rows(page)] == [False, False, True]
+        page.screenshot(path=str(ARTIFACTS / "ui_crew.png"))
+        assert errors == [] and s["errors"] == []
+
+
 def test_a_token_guards_the_page_and_its_websocket(browser):
     port = free_port()
     with served([sys.executable, "tests/test_ui.py", "serve", "--port", str(port), "--token", "s3cret"], port,

@@ -311,6 +311,37 @@ def in_frame(screen_xy: tuple[float, float], depth: float, margin: float = 0.0) 
     return depth > 0.0 and abs(screen_xy[0]) <= 1.0 - margin and abs(screen_xy[1]) <= 1.0 - margin
 
 
+def sphere_in_image(camera: Camera, position: Vec, orientation: Orientation, centre: Vec, radius: float) -> bool:
+    """Whether any of a ball (``centre``, ``radius`` m: another drone's airframe) shows in
+    the image of a camera at ``position`` looking along ``orientation``.
+
+    Why: a drone in another drone's shot spoils the take, whether its centre or only a
+    propeller is inside. The ball is tested against the four side planes of the view
+    pyramid and the image plane through the camera (conservative at the pyramid's
+    edges, by at most the radius).
+    """
+    right, forward, up = orientation.basis()
+    d = vec.sub(centre, position)
+    depth = vec.dot(d, forward)
+    if depth <= -radius:
+        return False
+    dr, du = vec.dot(d, right), vec.dot(d, up)
+    sx, sy = camera.sx, camera.sy
+    kx, ky = math.sqrt(1.0 + sx * sx), math.sqrt(1.0 + sy * sy)
+    return (depth - sx * abs(dr)) / kx > -radius and (depth - sy * abs(du)) / ky > -radius
+
+
+def blocks_sight(eye: Vec, target: Vec, centre: Vec, radius: float) -> bool:
+    """Whether a ball (``centre``, ``radius`` m) cuts the line of sight from ``eye`` to
+    ``target`` (both m): the segment between them, not the line beyond the target."""
+    seg = vec.sub(target, eye)
+    length2 = vec.dot(seg, seg)
+    rel = vec.sub(centre, eye)
+    s = 0.0 if length2 == 0.0 else min(1.0, max(0.0, vec.dot(rel, seg) / length2))
+    closest = vec.add(eye, vec.scale(seg, s))
+    return math.dist(closest, centre) < radius
+
+
 def rollfree_aim(camera: Camera, position: Vec, target: Vec, screen: tuple[float, float],
                  pitch: float | None = None) -> tuple[float, float] | None:
     """Roll-free (yaw, pitch) that puts ``target`` exactly at ``screen``.

@@ -27,6 +27,7 @@ from urllib.parse import parse_qs
 from groundstation.telemetry import Reply, Station
 from groundstation.ui.view import (
     CONTROL_LINES,
+    CREW_COLUMNS,
     CommandHistory,
     FramePump,
     UiError,
@@ -43,6 +44,7 @@ DEFAULT_PORT = 8080
 DEFAULT_RATE_HZ = 15.0
 PREVIEW_WIDTH = 640  # px
 SCENE_WIDTH = 520  # px
+PLOT_WIDTH = 220  # px, the monitor's rolling plots
 TOKEN_COOKIE = "gs_ui_token"
 _served = False
 
@@ -150,9 +152,18 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
     ui.add_css("""
       .gs-panel { border: 1px solid #ccc; border-radius: 6px; padding: 6px; background: #fafafa; }
       .gs-title { font-weight: 600; font-size: 0.85rem; color: #444; }
-      .gs-kv td { padding: 0 6px; font-size: 0.78rem; line-height: 1.1rem; white-space: nowrap; max-width: 180px;
+      .gs-kv td { padding: 0 6px; font-size: 0.78rem; line-height: 1.1rem; white-space: nowrap; max-width: 150px;
                    overflow: hidden; text-overflow: ellipsis; }
       .gs-plot { display: block; border: 1px solid #ddd; background: white; }
+      .gs-crew { border-collapse: collapse; width: 100%; }
+      .gs-crew th { font-size: 0.7rem; font-weight: 500; color: #666; text-align: left; padding: 0 4px;
+                    border-bottom: 1px solid #ddd; white-space: nowrap; }
+      .gs-crew td { font-size: 0.74rem; line-height: 1.05rem; padding: 0 4px; white-space: nowrap; max-width: 140px;
+                    overflow: hidden; text-overflow: ellipsis; }
+      .gs-crew tbody tr { cursor: pointer; }
+      .gs-crew tbody tr:hover { background: #eceff1; }
+      .gs-crew tbody tr.gs-crew-selected { background: #ffe0b2; font-weight: 600; }
+      .gs-crew td.gs-warn { color: #c62828; font-weight: 600; }
     """)
     pump = FramePump(station)
     history = CommandHistory()
@@ -190,20 +201,42 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
             g.move(eye[0], eye[1], 0)
             objs["actor"][a] = g.id
         for d in drones:
-            with sc.group() as g:
-                sc.box(0.34, 0.34, 0.06).material("#263238")
-                sc.box(0.12, 0.05, 0.05).move(0.2, 0, 0).material("#ff5722")  # the front
-                if which == "overview":
-                    sc.text(d).move(0, 0, 0.3)
-            objs["drone"][d] = g.id
+            add_drone(sc, which, d, views.get(d))
+
+    def add_drone(sc, which: str, d: str, v) -> None:
+        """The airframe of drone ``d`` (and in the overview its label, camera frustum, path
+        and setpoint), drawn with the lens of its camera view ``v`` (a default one without)."""
+        objs = ids["objects"][which]
+        with sc.group() as g:
+            sc.box(0.34, 0.34, 0.06).material("#263238")
+            sc.box(0.12, 0.05, 0.05).move(0.2, 0, 0).material("#ff5722")  # the front
             if which == "overview":
-                v = views.get(d)
-                with sc.group() as f:
-                    for a_, b_ in frustum_local(v.hfov if v else math.radians(84), v.aspect if v else 16 / 9):
-                        sc.line(list(a_), list(b_)).material("#ff9800")
-                objs["frustum"][d] = f.id
-                objs["path"][d] = sc.point_cloud([[0, 0, -100]], point_size=0.05).material("#00897b").id
-                objs["setpoint"][d] = sc.sphere(0.06).material("#00897b", 0.8).id
+                sc.text(d).move(0, 0, 0.3)
+        objs["drone"][d] = g.id
+        if which == "overview":
+            with sc.group() as f:
+                for a_, b_ in frustum_local(v.hfov if v else math.radians(84), v.aspect if v else 16 / 9):
+                    sc.line(list(a_), list(b_)).material("#ff9800")
+            objs["frustum"][d] = f.id
+            objs["path"][d] = sc.point_cloud([[0, 0, -100]], point_size=0.05).material("#00897b").id
+            objs["setpoint"][d] = sc.sphere(0.06).material("#00897b", 0.8).id
+
+    def adopt(names: Sequence[str]) -> None:
+        """Drones the station names after the page was built (``remote --ui`` hears another
+        station's later): their objects in both views and a place in the drone selector."""
+        new = [d for d in names if d not in drones]
+        if not new:
+            return
+        scene = station.scene()
+        now = {v.drone: v for v in (scene.cameras if scene is not None else ())}
+        for d in new:
+            drones.append(d)
+            with preview:
+                add_drone(preview, "preview", d, now.get(d))
+            with overview:
+                add_drone(overview, "overview", d, now.get(d))
+        drone_sel.set_options(list(names) + [d for d in drones if d not in names], value=drone_sel.value)
+        ui.run_javascript(f"gs.init({json.dumps(ids)})")
 
     def log_reply(r: Reply) -> None:
         # the drone is named here, once: the station's messages leave it to Reply.drone
@@ -231,81 +264,54 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
 
     # --- layout ---------------------------------------------------------------
     with ui.row().classes("w-full no-wrap items-start gap-2 p-1"):
-        with ui.column().classes("gs-panel gap-1").props('data-gs="preview-panel"'):
-            with ui.row().classes("items-center gap-3"):
-                ui.label("Preview").classes("gs-title")
-                source = ui.label("live video" if video_url else "rendered from mocap poses").classes(
-                    "text-xs text-grey-8").props('data-gs="preview-source"')
-            with ui.element("div").style(f"position:relative;width:{PREVIEW_WIDTH}px"):
-                preview = ui.scene(width=PREVIEW_WIDTH, height=round(PREVIEW_WIDTH / aspect), grid=False,
-                                   camera=ui.scene.perspective_camera(fov=vfov, near=0.05, far=200),
-                                   background_color="#b3cde0", fps=20).style(
-                    f"width:{PREVIEW_WIDTH}px;height:{round(PREVIEW_WIDTH / aspect)}px;pointer-events:none")
-                with preview:
-                    add_world(preview, "preview")
-                if video_url:
-                    ui.html(f'<img src="{video_url}" style="position:absolute;inset:0;width:100%;height:100%;object-fit:cover">')
-                ui.html(f'<canvas id="gs-overlay" width="{PREVIEW_WIDTH}" height="{round(PREVIEW_WIDTH / aspect)}" '
-                        'style="position:absolute;left:0;top:0;pointer-events:none"></canvas>')
-            # Panel 5: the command interpreter
-            with ui.column().classes("w-full gap-1").props('data-gs="interpreter"'):
-                ui.label("Command interpreter (PSL)").classes("gs-title")
-                interp_log = ui.log(max_lines=300).classes("w-full h-32 text-xs")
-                last_message = ui.label("").classes("text-xs").props('data-gs="last-message"')
-                suggestions = ui.label("").classes("text-xs text-grey-7").props('data-gs="suggestions"')
-                with ui.row().classes("w-full items-center no-wrap gap-1"):
-                    line_in = ui.input(placeholder="MS on A 34left screencenter   (Tab completes, Up/Down history)") \
-                        .classes("flex-grow").props('dense outlined for="gs-line" autocomplete=off')
-                    ui.button("Send", on_click=lambda: submit()).props("dense")
-
-                    async def on_upload(e: events.UploadEventArguments) -> None:
-                        data = await e.file.read()
-                        name = Path(e.file.name).name or "script.txt"
-                        path = Path(tempfile.mkdtemp(prefix="gs-ui-script-")) / name
-                        path.write_bytes(data)
-                        await send(f"script {path}")
-
-                    ui.upload(label="Load script", auto_upload=True, on_upload=on_upload, max_files=1) \
-                        .props('dense flat hide-upload-btn accept=".txt,.psl,text/plain" data-gs="upload"') \
-                        .classes("w-44").style("max-height:58px;overflow:hidden")
-
         with ui.column().classes("gap-2"):
-            with ui.column().classes("gs-panel gap-1"):
-                ui.label("Scene").classes("gs-title")
-                overview = ui.scene(width=SCENE_WIDTH, height=330, grid=(20, 20),
-                                    camera=ui.scene.perspective_camera(fov=50, near=0.05, far=200),
-                                    background_color="#f4f4f4", fps=20).style(f"width:{SCENE_WIDTH}px;height:330px")
-                with overview:
-                    add_world(overview, "overview")
-                overview.move_camera(0.0, -0.95 * max(arena[0], arena[1]) - 1, 0.75 * max(arena[0], arena[1]),
-                                     0, 0, 0.5, duration=0)
-            with ui.row().classes("no-wrap gap-2 items-start"):
-                # Panel 3: the monitor
-                with ui.column().classes("gs-panel gap-0 w-72").props('data-gs="monitor"'):
-                    ui.label("Monitor").classes("gs-title")
-                    rows = [("mode", "mode"), ("armed", "armed"), ("safety", "safety"), ("battery", "battery"),
-                            ("distance_to_setpoint", "to setpoint"), ("orientation", "yaw/pitch/roll"),
-                            ("framing_error", "framing error"), ("in_frame", "in frame"), ("jitter_ms", "jitter"),
-                            ("deadline_misses", "deadline misses"), ("shot", "shot"), ("link", "links"),
-                            ("camera", "camera"), ("recording", "recording"),
-                            ("mavlink_dropped", "MAVLink dropped"), ("natnet_rejected", "NatNet rejected")]
-                    ui.html("<table class='gs-kv'>" + "".join(
-                        f"<tr><td class='text-grey-8'>{label}</td><td id='gs-m-{key}'>-</td></tr>"
-                        for key, label in rows) + "</table>")
-                    plots = [("distance_to_setpoint", "distance to setpoint (m)"), ("battery", "battery (%)"),
-                             ("orientation", "yaw / pitch / roll (°)"), ("framing_error", "framing error"),
-                             ("jitter_ms", "jitter (ms)")]
-                    ui.html("".join(f"<div class='text-xs text-grey-8'>{label}</div>"
-                                    f"<canvas class='gs-plot' id='gs-plot-{key}' width='262' height='30'></canvas>"
-                                    for key, label in plots))
-                # Panel 4: the basic controls
-                with ui.column().classes("gs-panel gap-1 w-56").props('data-gs="controls"'):
-                    ui.label("Controls").classes("gs-title")
-                    drone_sel = ui.select(drones, value=station.selected, label="drone").props('dense data-gs="drone"') \
-                        .classes("w-full")
-                    cam_sel = ui.select(list(cameras), value=None, label="camera").props('dense data-gs="camera"') \
-                        .classes("w-full")
-                    with ui.grid(columns=2).classes("w-full gap-1"):
+            with ui.column().classes("gs-panel gap-1").props('data-gs="preview-panel"'):
+                with ui.row().classes("items-center gap-3"):
+                    ui.label("Preview").classes("gs-title")
+                    source = ui.label("live video" if video_url else "rendered from mocap poses").classes(
+                        "text-xs text-grey-8").props('data-gs="preview-source"')
+                with ui.element("div").style(f"position:relative;width:{PREVIEW_WIDTH}px"):
+                    preview = ui.scene(width=PREVIEW_WIDTH, height=round(PREVIEW_WIDTH / aspect), grid=False,
+                                       camera=ui.scene.perspective_camera(fov=vfov, near=0.05, far=200),
+                                       background_color="#b3cde0", fps=20).style(
+                        f"width:{PREVIEW_WIDTH}px;height:{round(PREVIEW_WIDTH / aspect)}px;pointer-events:none")
+                    with preview:
+                        add_world(preview, "preview")
+                    if video_url:
+                        ui.html(f'<img src="{video_url}" style="position:absolute;inset:0;width:100%;height:100%;object-fit:cover">')
+                    ui.html(f'<canvas id="gs-overlay" width="{PREVIEW_WIDTH}" height="{round(PREVIEW_WIDTH / aspect)}" '
+                            'style="position:absolute;left:0;top:0;pointer-events:none"></canvas>')
+                # Panel 5: the command interpreter
+                with ui.column().classes("w-full gap-1").props('data-gs="interpreter"'):
+                    ui.label("Command interpreter (PSL)").classes("gs-title")
+                    interp_log = ui.log(max_lines=300).classes("w-full h-32 text-xs")
+                    last_message = ui.label("").classes("text-xs").props('data-gs="last-message"')
+                    suggestions = ui.label("").classes("text-xs text-grey-7").props('data-gs="suggestions"')
+                    with ui.row().classes("w-full items-center no-wrap gap-1"):
+                        line_in = ui.input(placeholder="MS on A 34left screencenter   (Tab completes, Up/Down history)") \
+                            .classes("flex-grow").props('dense outlined for="gs-line" autocomplete=off')
+                        ui.button("Send", on_click=lambda: submit()).props("dense")
+
+                        async def on_upload(e: events.UploadEventArguments) -> None:
+                            data = await e.file.read()
+                            name = Path(e.file.name).name or "script.txt"
+                            path = Path(tempfile.mkdtemp(prefix="gs-ui-script-")) / name
+                            path.write_bytes(data)
+                            await send(f"script {path}")
+
+                        ui.upload(label="Load script", auto_upload=True, on_upload=on_upload, max_files=1) \
+                            .props('dense flat hide-upload-btn accept=".txt,.psl,text/plain" data-gs="upload"') \
+                            .classes("w-44").style("max-height:58px;overflow:hidden")
+            # Panel 4: the basic controls (under the preview: the monitor needs the right column's width)
+            with ui.column().classes("gs-panel gap-1 w-full").props('data-gs="controls"'):
+                ui.label("Controls").classes("gs-title")
+                with ui.row().classes("w-full no-wrap items-center gap-2"):
+                    with ui.column().classes("gap-0 w-36"):
+                        drone_sel = ui.select(list(drones), value=station.selected, label="drone") \
+                            .props('dense data-gs="drone"').classes("w-full")
+                        cam_sel = ui.select(list(cameras), value=None, label="camera") \
+                            .props('dense data-gs="camera"').classes("w-full")
+                    with ui.grid(columns=3).classes("gap-1 flex-grow"):
                         for key, label in (("arm", "Arm"), ("disarm", "Disarm"), ("takeoff", "Take off"),
                                            ("land", "Land"), ("hold", "Hold")):
                             ui.button(label, on_click=lambda k=key: send(CONTROL_LINES[k])).props(
@@ -322,8 +328,43 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
 
                             ui.button("Kill motors", color="red", on_click=kill).props('data-gs="kill-confirm"')
                             ui.button("Cancel", on_click=confirm.close).props('flat data-gs="kill-cancel"')
-                    ui.button("EMERGENCY STOP", color="red", on_click=confirm.open).classes("w-full") \
+                    ui.button("EMERGENCY STOP", color="red", on_click=confirm.open).classes("w-40 self-stretch") \
                         .props('data-gs="btn-kill"')
+
+        with ui.column().classes("gap-2"):
+            with ui.column().classes("gs-panel gap-1"):
+                ui.label("Scene").classes("gs-title")
+                overview = ui.scene(width=SCENE_WIDTH, height=330, grid=(20, 20),
+                                    camera=ui.scene.perspective_camera(fov=50, near=0.05, far=200),
+                                    background_color="#f4f4f4", fps=20).style(f"width:{SCENE_WIDTH}px;height:330px")
+                with overview:
+                    add_world(overview, "overview")
+                overview.move_camera(0.0, -0.95 * max(arena[0], arena[1]) - 1, 0.75 * max(arena[0], arena[1]),
+                                     0, 0, 0.5, duration=0)
+            # Panel 3: the monitor: the crew (a row per drone; a click selects it), then the selected drone
+            with ui.column().classes("gs-panel gap-1").style(f"width:{SCENE_WIDTH + 14}px").props('data-gs="monitor"'):
+                ui.label("Monitor").classes("gs-title")
+                crew = ui.html("<table class='gs-crew'><thead><tr>" + "".join(
+                    f"<th>{label}</th>" for _, label in CREW_COLUMNS) + "</tr></thead>"
+                    "<tbody id='gs-crew-body'></tbody></table>", sanitize=False).props('data-gs="crew"') \
+                    .classes("w-full")
+                with ui.row().classes("no-wrap gap-2 items-start"):
+                    rows = [("mode", "mode"), ("armed", "armed"), ("safety", "safety"), ("battery", "battery"),
+                            ("distance_to_setpoint", "to setpoint"), ("orientation", "yaw/pitch/roll"),
+                            ("framing_error", "framing error"), ("in_frame", "in frame"), ("jitter_ms", "jitter"),
+                            ("deadline_misses", "deadline misses"), ("shot", "shot"), ("link", "links"),
+                            ("camera", "camera"), ("recording", "recording"),
+                            ("mavlink_dropped", "MAVLink dropped"), ("natnet_rejected", "NatNet rejected")]
+                    ui.html("<table class='gs-kv'><tr><td class='text-grey-8'>drone</td>"
+                            "<td id='gs-m-drone' class='font-bold'>-</td></tr>" + "".join(
+                                f"<tr><td class='text-grey-8'>{label}</td><td id='gs-m-{key}'>-</td></tr>"
+                                for key, label in rows) + "</table>")
+                    plots = [("distance_to_setpoint", "distance to setpoint (m)"), ("battery", "battery (%)"),
+                             ("orientation", "yaw / pitch / roll (°)"), ("framing_error", "framing error"),
+                             ("jitter_ms", "jitter (ms)")]
+                    ui.html("".join(f"<div class='text-xs text-grey-8'>{label}</div>"
+                                    f"<canvas class='gs-plot' id='gs-plot-{key}' width='{PLOT_WIDTH}' height='30'></canvas>"
+                                    for key, label in plots))
 
     recording = {"on": False}
     current = {"camera": None}
@@ -336,7 +377,15 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         if e.value and e.value != current["camera"]:
             await send(f"camera {e.value}")
 
+    async def on_crew(e) -> None:
+        # a click on a crew row: the same line as the drone selector's
+        name = e.args if isinstance(e.args, str) else None
+        if name and name in drones and name != station.selected:
+            await send(f"drone {name}")
+
     drone_sel.on_value_change(on_drone)
+    crew.on("click", on_crew,
+            js_handler="(e) => { const tr = e.target.closest('tr[data-drone]'); if (tr) emit(tr.dataset.drone) }")
     cam_sel.on_value_change(on_camera)
 
     async def submit(typed: str | None = None) -> None:
@@ -381,6 +430,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         if frame is None:
             return
         shared["frames"] = shared.get("frames", 0) + 1
+        adopt([r["drone"] for r in frame["crew"]])
         m = frame["monitor"]
         if m:
             recording["on"] = bool(m.get("recording"))
@@ -388,7 +438,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
             current["camera"] = m.get("camera") or None
             if current["camera"] and cam_sel.value != current["camera"] and current["camera"] in (cam_sel.options or ()):
                 cam_sel.set_value(current["camera"])
-        if drone_sel.value != frame["selected"]:
+        if drone_sel.value != frame["selected"] and frame["selected"] in drones:
             drone_sel.set_value(frame["selected"])
         ui.run_javascript("gs.apply(" + json.dumps(frame, separators=(",", ":"), allow_nan=False) + ")")
 

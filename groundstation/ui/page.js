@@ -1,7 +1,7 @@
 // The browser half of the ground station's web interface (groundstation/ui/app.py).
 // The server sends one frame per display tick (gs.apply); this file moves the three.js
-// objects NiceGUI created, points the preview camera, draws the overlay and the monitor's
-// rolling plots, and keeps window.gs.state: what the page last applied (read by tests).
+// objects NiceGUI created, points the preview camera, draws the overlay, the monitor's crew
+// table and rolling plots, and keeps window.gs.state: what the page last applied (read by tests).
 window.gs = window.gs || {};
 (function (gs) {
   gs.ids = null;
@@ -131,6 +131,7 @@ window.gs = window.gs || {};
   function updateMonitor(frame) {
     const m = frame.monitor || {};
     const show = {
+      drone: m.t === undefined ? "-" : frame.selected,
       mode: fmt(m.mode), armed: fmt(m.armed), safety: fmt(m.safety),
       battery: m.battery === null || m.battery === undefined ? "-" : (100 * m.battery).toFixed(0) + " %",
       distance_to_setpoint: fmt(m.distance_to_setpoint, 2, " m"),
@@ -164,6 +165,40 @@ window.gs = window.gs || {};
     push("framing_error", [m.framing_error]);
     push("jitter_ms", [m.jitter_ms]);
     for (const k of Object.keys(series)) drawPlot(k, m.t);
+  }
+
+  // The crew table: one row per drone, its texts made by the server (view.py crew_row);
+  // here only drawn. A row's click goes to the server through the table's own handler.
+  const crewRows = {};  // drone -> <tr>
+  function updateCrew(frame) {
+    const body = document.getElementById("gs-crew-body");
+    if (!body) return;
+    const rows = frame.crew || [];
+    const seen = new Set();
+    rows.forEach((r, i) => {
+      seen.add(r.drone);
+      let tr = crewRows[r.drone];
+      if (!tr || !tr.isConnected) {
+        tr = document.createElement("tr");
+        tr.dataset.gs = "crew-" + r.drone;
+        tr.dataset.drone = r.drone;
+        for (let k = 0; k < r.cells.length; k++) tr.appendChild(document.createElement("td"));
+        crewRows[r.drone] = tr;
+      }
+      if (body.children[i] !== tr) body.insertBefore(tr, body.children[i] || null);
+      r.cells.forEach((text, k) => {
+        const td = tr.children[k];
+        if (!td) return;
+        if (td.textContent !== text) td.textContent = text;
+        td.classList.toggle("gs-warn", !!(r.warn && r.warn[k]));
+      });
+      if (tr.children[4]) tr.children[4].title = r.shot || "";
+      tr.classList.toggle("gs-crew-selected", !!r.selected);
+      tr.setAttribute("aria-selected", r.selected ? "true" : "false");
+    });
+    for (const [d, tr] of Object.entries(crewRows)) {
+      if (!seen.has(d)) { tr.remove(); delete crewRows[d]; }
+    }
   }
 
   const COLORS = ["#1976d2", "#e53935", "#43a047"];
@@ -213,9 +248,13 @@ window.gs = window.gs || {};
           if (pose.setpoint) sp.position.set(pose.setpoint[0], pose.setpoint[1], pose.setpoint[2]);
         }
       }
-      for (const [d, cam] of Object.entries(frame.cameras)) {
+      // every drone's frustum, where its camera is; hidden while the scene has no camera for it
+      for (const d of Object.keys((gs.ids.objects.overview || {}).frustum || {})) {
         const m = mesh("overview", "frustum", d);
-        if (m) {
+        const cam = frame.cameras[d];
+        if (!m) continue;
+        m.visible = !!cam;
+        if (cam) {
           m.position.set(cam.position[0], cam.position[1], cam.position[2]);
           m.rotation.set(cam.euler[0], cam.euler[1], cam.euler[2], "ZXY");
         }
@@ -243,6 +282,7 @@ window.gs = window.gs || {};
       }
       drawOverlay(frame);
       updateMonitor(frame);
+      updateCrew(frame);
       gs.state.frame = frame;
       gs.state.applied += 1;
       gs.state.applyTimes.push(performance.now());

@@ -3,9 +3,10 @@
 The page is a client of :class:`groundstation.telemetry.Station` only. Once per display
 tick :class:`FramePump` reads the latest telemetry and scene and turns them into one JSON
 frame (coalescing: however fast telemetry arrives, the browser gets at most one frame per
-tick, and none when nothing changed). Geometry here follows the project's camera model
-(``groundstation.framing.camera``: camera space x right, y forward, z up; screen x right,
-y up, [-1, 1] at the frame's edges) so the three.js views agree with the planner.
+tick, and none when nothing changed), the monitor's crew table (a row per drone) included.
+Geometry here follows the project's camera model (``groundstation.framing.camera``: camera
+space x right, y forward, z up; screen x right, y up, [-1, 1] at the frame's edges) so the
+three.js views agree with the planner.
 """
 
 from __future__ import annotations
@@ -32,6 +33,18 @@ CONTROL_LINES: Mapping[str, str] = {
 }
 FRUSTUM_DEPTH = 1.5  # m, how far the drawn camera frusta reach
 PATH_SPACING = 0.05  # m between the dots that draw a planned path
+# The monitor's crew table (issue 16): one row per drone, these columns (key, header).
+CREW_COLUMNS: Sequence[tuple[str, str]] = (
+    ("drone", "drone"),
+    ("mode", "mode"),
+    ("safety", "safety"),
+    ("links", "link / mocap"),
+    ("shot", "shot"),
+    ("progress", "prog."),
+    ("framing", "in frame, err"),
+    ("battery", "bat."),
+)
+CREW_SHOT_CHARS = 20  # a longer shot sentence is cut to this many characters (with "…")
 
 
 class UiError(ValueError):
@@ -192,6 +205,57 @@ def monitor_values(tel: Telemetry | None) -> dict[str, Any]:
     }
 
 
+def shorten(text: str, limit: int = CREW_SHOT_CHARS) -> str:
+    """``text`` cut to ``limit`` characters, the cut marked with "…"."""
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:max(1, limit - 1)].rstrip() + "…"
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100.0 * v:.0f} %"
+
+
+def crew_row(drone: str, tel: Telemetry | None, selected: bool) -> dict[str, Any]:
+    """The crew table's row of one drone from its latest telemetry: the figures (as the
+    monitor has them) and ``cells``, the texts of :data:`CREW_COLUMNS` in order, with
+    ``warn`` marking the cells to show as alarms (safety not ok, a link lost, out of frame)."""
+    if tel is None:
+        return {"drone": drone, "selected": selected, "heard": False, "mode": "", "armed": False,
+                "safety": "", "link_ok": False, "mocap_ok": False, "shot": "", "shot_progress": None,
+                "in_frame": None, "framing_error": None, "battery": None,
+                "cells": [drone, "no telemetry"] + ["-"] * (len(CREW_COLUMNS) - 2),
+                "warn": [False, True] + [False] * (len(CREW_COLUMNS) - 2)}
+    progress, err, battery = _num(tel.shot_progress), _num(tel.framing_error), _num(tel.battery)
+    links = f"{'ok' if tel.link_ok else 'LOST'} / {'ok' if tel.mocap_ok else 'LOST'}"
+    in_frame = "-" if tel.in_frame is None else ("yes" if tel.in_frame else "OUT")
+    framing = in_frame if err is None else f"{in_frame} {err:.3f}"
+    return {
+        "drone": drone,
+        "selected": selected,
+        "heard": True,
+        "mode": tel.mode,
+        "armed": tel.armed,
+        "safety": tel.safety,
+        "link_ok": tel.link_ok,
+        "mocap_ok": tel.mocap_ok,
+        "shot": tel.shot,
+        "shot_progress": progress,
+        "in_frame": tel.in_frame,
+        "framing_error": err,
+        "battery": battery,
+        "cells": [drone, f"{tel.mode or '?'} {'armed' if tel.armed else 'disarmed'}", tel.safety or "-", links,
+                  shorten(tel.shot) if tel.shot else "-", _pct(progress) if tel.shot else "-", framing,
+                  _pct(battery)],
+        "warn": [False, False, (tel.safety or "ok") != "ok", not (tel.link_ok and tel.mocap_ok), False, False,
+                 tel.in_frame is False, False],
+    }
+
+
+def crew_rows(selected: str, drones: Sequence[str], telemetry: Mapping[str, Telemetry | None]) -> list[dict[str, Any]]:
+    """The monitor's crew table: one row per drone of the station, in the station's order."""
+    return [crew_row(d, telemetry.get(d), d == selected) for d in drones]
+
+
 def _drone_pose(tel: Telemetry | None, view: CameraView | None) -> dict[str, Any] | None:
     pos = tel.position if tel is not None and tel.position is not None else (view.position if view else None)
     if pos is None:
@@ -223,6 +287,7 @@ def build_frame(selected: str, drones: Sequence[str], telemetry: Mapping[str, Te
         "cameras": {},
         "actors": {n: {"position": p, "heading": scene.actor_headings.get(n, 0.0)} for n, p in actors.items()},
         "monitor": monitor_values(sel_tel),
+        "crew": crew_rows(selected, drones, telemetry),
         "targets": {n: list(xy) for n, xy in (sel_tel.target_screen.items() if sel_tel else ())},
         "screen": {n: list(xy) for n, xy in (sel_tel.screen.items() if sel_tel else ())},
         "preview": None,
