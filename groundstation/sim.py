@@ -483,7 +483,8 @@ async def run_lockstep(scenario: str, *, script: str | None = None, seed: int = 
             finally:
                 injector.cancel()
             out = summarize(collector, rt, 1.0)
-            out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message} for r in replies]
+            out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message, "warnings": list(r.warnings)}
+                              for r in replies]
             out["faults"] = answers
         finally:
             await rt.stop()

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from lockstep_pool import fly_all
 
 from groundstation.clock import run_virtual
 from groundstation.config import load_config
@@ -31,26 +32,48 @@ RMS = {"paper-1": 0.03, "paper-2": 0.05}
 OVER_FLOOR = 0.05
 
 
+SCENARIOS = ("paper-1", "paper-2", "paper-3", "paper-4", "walk-circle")
+AUTOPILOTS = ("ardupilot", "px4")
+
+
+def fly(job: tuple[str, str, str]) -> tuple[dict, list]:
+    """One scenario on one personality with the gimbal3 camera, its log in ``folder`` (a
+    worker of lockstep_pool): the summary and the log's ticks with a framing error."""
+    name, autopilot, folder = job
+    with open(f"{folder}/station.toml", "w") as f:
+        f.write('[drones.D1]\ncamera = "gimbal3"\n')
+    if autopilot != "ardupilot":
+        with open(f"{folder}/scenarios.toml", "w") as f:
+            f.write(f'[{name}.drones.D1]\nautopilot = "{autopilot}"\n')
+    log = f"{folder}/{name}.gslog"
+    out = run_virtual(run_lockstep(name, log_path=log, config_dir=folder))
+    with open(log) as f:
+        ticks = [r for r in map(json.loads, f.read().splitlines())
+                 if r.get("kind") == "tick" and r.get("framing_error") is not None]
+    return out, ticks
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _fly_them_all(tmp_path_factory):
+    """Every scenario of this file on both personalities, flown before its tests, two at a time."""
+    jobs = [(n, a, str(tmp_path_factory.mktemp(f"{n}-{a}-gimbal3"))) for n in SCENARIOS for a in AUTOPILOTS]
+    for (n, a, _), run in zip(jobs, fly_all(fly, jobs)):
+        RUNS[n, a] = run
+
+
 def flown(name: str, autopilot: str, tmp_path_factory) -> tuple[dict, list]:
     if (name, autopilot) not in RUNS:
-        folder = tmp_path_factory.mktemp(f"{name}-{autopilot}-gimbal3")
-        (folder / "station.toml").write_text('[drones.D1]\ncamera = "gimbal3"\n')
-        if autopilot != "ardupilot":
-            (folder / "scenarios.toml").write_text(f'[{name}.drones.D1]\nautopilot = "{autopilot}"\n')
-        log = folder / f"{name}.gslog"
-        out = run_virtual(run_lockstep(name, log_path=log, config_dir=str(folder)))
-        ticks = [r for r in map(json.loads, log.read_text().splitlines())
-                 if r.get("kind") == "tick" and r.get("framing_error") is not None]
-        RUNS[name, autopilot] = out, ticks
-        print(f"{name} on {autopilot}, gimbal3: framing RMS {out['framing_error_rms']:.3f} (steady "
-              f"{out['framing_error_rms_steady']}), plan floor {out['plan_framing_error_rms']:.3f}, aim RMS "
-              f"{out['aim_error_deg_rms']:.2f} deg, in frame {out['in_frame_ratio']:.3f}, closest "
-              f"{out['min_actor_distance_m']:.2f} m")
+        RUNS[name, autopilot] = fly((name, autopilot, str(tmp_path_factory.mktemp(f"{name}-{autopilot}-gimbal3"))))
+    out, _ = RUNS[name, autopilot]
+    print(f"{name} on {autopilot}, gimbal3: framing RMS {out['framing_error_rms']:.3f} (steady "
+          f"{out['framing_error_rms_steady']}), plan floor {out['plan_framing_error_rms']:.3f}, aim RMS "
+          f"{out['aim_error_deg_rms']:.2f} deg, in frame {out['in_frame_ratio']:.3f}, closest "
+          f"{out['min_actor_distance_m']:.2f} m")
     return RUNS[name, autopilot]
 
 
-@pytest.mark.parametrize("autopilot", ("ardupilot", "px4"))
-@pytest.mark.parametrize("name", ("paper-1", "paper-2", "paper-3", "paper-4", "walk-circle"))
+@pytest.mark.parametrize("autopilot", AUTOPILOTS)
+@pytest.mark.parametrize("name", SCENARIOS)
 def test_the_gimbal_camera_holds_the_shot(name, autopilot, tmp_path_factory):
     out, ticks = flown(name, autopilot, tmp_path_factory)
     assert all(r["ok"] for r in out["replies"]), out["replies"]

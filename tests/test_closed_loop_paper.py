@@ -20,6 +20,7 @@ kinematic camera can hold already has an RMS of 0.37 (tests/test_transitions.py)
 from __future__ import annotations
 
 import pytest
+from lockstep_pool import fly_all
 
 from groundstation.clock import run_virtual
 from groundstation.config import load_config
@@ -34,20 +35,33 @@ RMS_BOUND = {"paper-4": 0.4}
 RUNS: dict = {}
 
 
+def fly(job: tuple[str, str, str]) -> dict:
+    """One scenario on one personality, its log in ``folder`` (a worker of lockstep_pool)."""
+    name, autopilot, folder = job
+    config_dir = None
+    if autopilot != "ardupilot":  # the scenario's drone on the other personality
+        with open(f"{folder}/scenarios.toml", "w") as f:
+            f.write(f'[{name}.drones.D1]\nautopilot = "{autopilot}"\n')
+        config_dir = folder
+    return run_virtual(run_lockstep(name, log_path=f"{folder}/{name}.gslog", config_dir=config_dir))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _fly_them_all(tmp_path_factory):
+    """Every scenario of this file flown before its tests, two at a time."""
+    jobs = [(n, a, str(tmp_path_factory.mktemp(f"{n}-{a}"))) for n in SCENARIOS for a in AUTOPILOTS]
+    for (n, a, _), out in zip(jobs, fly_all(fly, jobs)):
+        RUNS[n, a] = out
+
+
 def flown(name: str, tmp_path_factory, autopilot: str = "ardupilot") -> dict:
     if (name, autopilot) not in RUNS:
-        folder = tmp_path_factory.mktemp(f"{name}-{autopilot}")
-        config_dir = None
-        if autopilot != "ardupilot":  # the scenario's drone on the other personality
-            (folder / "scenarios.toml").write_text(f'[{name}.drones.D1]\nautopilot = "{autopilot}"\n')
-            config_dir = str(folder)
-        log = folder / f"{name}.gslog"
-        RUNS[name, autopilot] = run_virtual(run_lockstep(name, log_path=log, config_dir=config_dir))
-        out = RUNS[name, autopilot]
-        print(f"{name} on {autopilot}: in frame {out['in_frame_ratio']:.3f}, framing RMS / max "
-              f"{out['framing_error_rms']:.3f} / {out['framing_error_max']:.3f}, closest "
-              f"{out['min_actor_distance_m']:.2f} m, tracking RMS {out['tracking_error_rms_m']:.3f} m")
-    return RUNS[name, autopilot]
+        RUNS[name, autopilot] = fly((name, autopilot, str(tmp_path_factory.mktemp(f"{name}-{autopilot}"))))
+    out = RUNS[name, autopilot]
+    print(f"{name} on {autopilot}: in frame {out['in_frame_ratio']:.3f}, framing RMS / max "
+          f"{out['framing_error_rms']:.3f} / {out['framing_error_max']:.3f}, closest "
+          f"{out['min_actor_distance_m']:.2f} m, tracking RMS {out['tracking_error_rms_m']:.3f} m")
+    return out
 
 
 @pytest.mark.parametrize("autopilot", AUTOPILOTS)
