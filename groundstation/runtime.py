@@ -980,38 +980,52 @@ class Runtime:
                     out.append(CrewMember(name, p))
         return out
 
-    def _crew_requests(self, t: float, world: WorldState, new: DroneLoop | None = None,
-                       spec: ShotSpec | None = None, planned: WorldState | None = None) -> tuple[list, list]:
-        """The crew planner's inputs: a Request per drone of this process flying a shot (and
-        ``new`` with ``spec``), and every other drone as fixed (hovering, landing, another
-        station's)."""
-        requests, shooting = [], set()
+    def _crew_views(self, t: float, world: WorldState, skip: DroneLoop | None = None) -> dict[str, tuple]:
+        """Every drone of this process this station flies on a shot (but ``skip``): name ->
+        (its Request for the crew planner, a CrewMember where its shot holds it now, with
+        its camera and subjects)."""
+        from groundstation.planner import final_placement
+        out = {}
         for d in self.drone_loops.values():
-            if d is new:
-                requests.append(Request(d.name, spec, d.camera, planned.bodies))
-                shooting.add(d.name)
-            elif d.spec_asked is not None and d.in_command() and d.drone_pose(world) is not None and all(
-                    s.name in world.bodies and s.name not in world.stale for s in d.spec_asked.subjects):
-                view = d._planned_view(t, world, d.spec_asked)
-                requests.append(Request(d.name, d.spec_asked, d.camera, view.bodies, d.spec))
-                shooting.add(d.name)
-        return requests, self.crew_fixed(world, t, shooting)
+            if d is skip or d.spec_asked is None or d.spec is None or not d.in_command() \
+                    or d.drone_pose(world) is None:
+                continue
+            if any(s.name not in world.bodies or s.name in world.stale for s in d.spec_asked.subjects):
+                continue
+            view = d._planned_view(t, world, d.spec_asked)
+            try:
+                pl = final_placement(d.spec, view.bodies, d.camera, self.planner_config, self.config.arena,
+                                     self.actor_names(world))
+            except PlacementError:
+                continue
+            out[d.name] = (Request(d.name, d.spec_asked, d.camera, view.bodies, d.spec),
+                           CrewMember(d.name, pl.position, pl.position, pl.orientation, d.camera,
+                                      subject_points(d.spec, view.bodies)))
+        return out
 
     def place_crew(self, t: float, world: WorldState, d: DroneLoop, spec: ShotSpec, planned: WorldState) -> Any:
-        """Place ``d``'s new shot among the crew (groundstation/casting.py
-        :func:`~groundstation.casting.plan_crew`): this process's other drones holding shots
-        may move within their own families to make room (each is re-planned, and says
-        so); the others stay. ``d``'s CrewChoice, or None when it flies alone."""
-        requests, fixed = self._crew_requests(t, world, d, spec, planned)
-        if len(requests) == 1 and not fixed:
+        """Place ``d``'s new shot among the crew (groundstation/casting.py): first with every
+        other drone where it is (its shot's placement, its camera); when no member of the
+        family is free, together with this process's drones in its way, which may move
+        within their own families to make room (each is re-planned and says so). ``d``'s
+        CrewChoice, or None when it flies alone."""
+        views = self._crew_views(t, world, skip=d)
+        fixed = self.crew_fixed(world, t, set(views) | {d.name})
+        if not views and not fixed:
             return None
-        choices = self._plan_crew(requests, fixed, world)
-        for r in requests:
-            other = self.drone_loops[r.name]
-            if other is not d and choices[r.name].spec != other.spec:
-                c = choices[r.name]
-                other.refly(t, world, c.spec, f"making room for {d.name}", c.message, c.free)
+        mine = Request(d.name, spec, d.camera, planned.bodies)
+        choice = self._plan_crew([mine], fixed + [m for _, m in views.values()], world)[d.name]
         self._crew_watched = t
+        c = choice.conflicts
+        involved = [n for n in views if n in set(c.in_image + c.occluding + c.seen_by + c.blocking + c.too_close)]
+        if choice.free or not involved:
+            return choice
+        requests = [mine] + [views[n][0] for n in involved]
+        choices = self._plan_crew(requests, fixed + [m for n, (_, m) in views.items() if n not in involved], world)
+        for r in requests[1:]:
+            other, c = self.drone_loops[r.name], choices[r.name]
+            if c.spec != other.spec:
+                other.refly(t, world, c.spec, f"making room for {d.name}", c.message, c.free)
         return choices[d.name]
 
     def _plan_crew(self, requests: list, fixed: list, world: WorldState) -> dict:
@@ -1020,53 +1034,37 @@ class Runtime:
 
     def watch_crew(self, t: float, world: WorldState) -> None:
         """Every ``replan_period_s`` (crew.toml) while drones of this process hold shots
-        among others: when a placement held is no longer free (a drone came into an image,
-        or too close, as the actors moved or a drone landed), place the crew again, and move
-        the drones whose member changed, only if that leaves fewer drones in each other's
-        way. A free placement stays: no camera wanders back when a drone lands."""
+        among others: when placements held are no longer free (a drone came into an image,
+        or too close, as the actors moved or a drone landed), place the drones in each
+        other's way again (the rest where they are), and move those whose member changed,
+        only if that leaves fewer of them in the way. A free placement stays: no camera
+        wanders back when a drone lands."""
         if t - self._crew_watched < self.crew_config.replan_period_s:
             return
         self._crew_watched = t
-        requests, fixed = self._crew_requests(t, world)
-        if not requests or (len(requests) == 1 and not fixed):
+        views = self._crew_views(t, world)
+        if not views:
             return
-        if any(self.drone_loops[r.name].progress is not None and self.drone_loops[r.name].progress < 1.0
-               for r in requests):
-            return  # a drone on its way: its transition is planned among the others already
-        now = self._held_conflicts(requests, fixed, world)
-        if now == 0:
+        if any(self.drone_loops[n].progress is not None and self.drone_loops[n].progress < 1.0 for n in views):
+            return  # a drone on its way: its transition was planned among the others already
+        fixed = self.crew_fixed(world, t, set(views))
+        radius = self.crew_config.drone_radius + self.crew_config.image_margin
+        bad = []
+        for n, (_, m) in views.items():
+            others = [o for k, (_, o) in views.items() if k != n] + fixed
+            if not conflicts(m.eye, m.orientation, m.camera, m.subjects, others, radius,
+                             self.navigator_config.min_separation).free:
+                bad.append(n)
+        if not bad:
             return
-        choices = self._plan_crew(requests, fixed, world)
-        after = sum(not c.free for c in choices.values())
-        if after >= now:
+        requests = [views[n][0] for n in bad]
+        choices = self._plan_crew(requests, fixed + [m for n, (_, m) in views.items() if n not in bad], world)
+        if sum(not c.free for c in choices.values()) >= len(bad):
             return
         for r in requests:
-            d = self.drone_loops[r.name]
-            c = choices[r.name]
+            d, c = self.drone_loops[r.name], choices[r.name]
             if c.spec != d.spec:
                 d.refly(t, world, c.spec, "a drone in the way", c.message, c.free)
-
-    def _held_conflicts(self, requests: list, fixed: list, world: WorldState) -> int:
-        """How many of the drones holding shots have another in the way now."""
-        from groundstation.planner import final_placement
-        radius = self.crew_config.drone_radius + self.crew_config.image_margin
-        held = []
-        for r in requests:
-            d = self.drone_loops[r.name]
-            try:
-                pl = final_placement(d.spec, r.poses, d.camera, self.planner_config, self.config.arena,
-                                     self.actor_names(world))
-            except PlacementError:
-                continue
-            held.append(CrewMember(r.name, pl.position, pl.position, pl.orientation, d.camera,
-                                   subject_points(d.spec, r.poses)))
-        bad = 0
-        for m in held:
-            others = [o for o in held if o is not m] + list(fixed)
-            c = conflicts(m.eye, m.orientation, m.camera, m.subjects, others, radius,
-                          self.navigator_config.min_separation)
-            bad += not c.free
-        return bad
 
     def scene(self) -> Scene:
         t = self.clock.now()
@@ -1205,7 +1203,6 @@ class Runtime:
         camera's line of sight costing more (groundstation/casting.py :func:`assign`);
         then each is directed as if typed for that drone. Nothing is flown unless every
         sentence is valid and has a drone."""
-        from groundstation.planner import final_placement
         free = [d for d in self.drone_loops.values()
                 if d.phase == "flying" and d.spec_asked is None and d.drone_pose(world) is not None]
         busy = {d.name: d.sentence for d in self.drone_loops.values() if d.spec_asked is not None}
@@ -1221,16 +1218,7 @@ class Runtime:
             if missing:
                 raise RuntimeError(f"{cmd.word}: sentence {i}: no fresh mocap of {', '.join(missing)}")
             specs.append(spec)
-        shooting = []
-        for d in self.drone_loops.values():
-            if d.spec is not None and d.phase == "flying":
-                try:
-                    pl = final_placement(d.spec, world.bodies, d.camera, self.planner_config, self.config.arena,
-                                         self.actor_names(world))
-                except PlacementError:
-                    continue
-                shooting.append(CrewMember(d.name, pl.position, pl.position, pl.orientation, d.camera,
-                                           subject_points(d.spec, world.bodies)))
+        shooting = [m for _, m in self._crew_views(t, world).values()]
         names = assign(specs, [Candidate(d.name, d.drone_pose(world).position, d.camera) for d in free],
                        world.bodies, shooting, self.crew_config)
         parts, notes = [], []
