@@ -390,23 +390,30 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
     base = speed(base)
     if not (meets_limits(base) and meets_barriers(base)):
         return accel(speed(base)), False
-    # The candidate misses the barriers by Dykstra's last residue (a drone in a corner: the
-    # floor, a wall and another drone): projected onto the barriers alone (a polyhedron,
-    # quick), the segment from base lies inside them and only the limits cut it, instead
-    # of the residue stopping the drone where it is.
-    y = _dykstra(x, halves, meets_barriers, 4 * iterations)
-    if meets_barriers(y):
-        x = y
-    lo, hi = 0.0, 1.0
-    step = vec.sub(x, base)
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        v = vec.add(base, vec.scale(step, mid))
-        if meets_barriers(v) and meets_limits(v):
-            lo = mid
-        else:
-            hi = mid
-    return vec.add(base, vec.scale(step, lo)), True
+    def farthest(towards: Vec3) -> tuple[Vec3, float]:
+        lo, hi = 0.0, 1.0
+        step = vec.sub(towards, base)
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            v = vec.add(base, vec.scale(step, mid))
+            if meets_barriers(v) and meets_limits(v):
+                lo = mid
+            else:
+                hi = mid
+        return vec.add(base, vec.scale(step, lo)), lo
+
+    v, reach = farthest(x)
+    if reach < 1e-3:
+        # Stuck at base: the candidate misses the barriers by Dykstra's last residue (a
+        # drone in a corner: the floor, a wall and another drone). Projected onto the
+        # barriers alone (a polyhedron, quick), the segment from base lies inside them and
+        # only the limits cut it, instead of the residue stopping the drone where it is.
+        # (Only then: it doubles the solver's cost, and a crowd of 20 drones meets this
+        # fallback every tick.)
+        y = _dykstra(x, halves, meets_barriers, iterations)
+        if meets_barriers(y):
+            v, _ = farthest(y)
+    return v, True
 
 
 # ---------------------------------------------------------------------------

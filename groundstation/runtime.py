@@ -865,6 +865,8 @@ class Runtime:
         self.navigator_config = load_navigator_config(config_dir)
         self.crew_config = load_crew_config(config_dir)
         self._crew_watched = -math.inf  # station s: the crew's placements last looked at
+        self._crew_backoff = self.crew_config.replan_period_s  # s until the next look
+        self._crew_stuck: tuple = ()  # the drones (and shots) the last look could not place better
         self._cast_to = ""  # the drone an any: line went to (its reply's drone)
         self.safety_config: SafetyConfig = load_safety_config(config_dir)
         self.actor_radius = config.arena.actor_radius
@@ -1029,8 +1031,12 @@ class Runtime:
         return choices[d.name]
 
     def _plan_crew(self, requests: list, fixed: list, world: WorldState) -> dict:
+        # the search's cost grows with the drones placed together: fewer members each then
+        # (24 for one or two drones, 6 for eight or more), so a crowd costs a tick ~tens of ms
+        limit = max(6, 48 // max(2, len(requests)))
         return plan_crew(requests, fixed, self.crew_config, self.config.arena, self.planner_config,
-                         separation=self.navigator_config.min_separation, actors=self.actor_names(world))
+                         separation=self.navigator_config.min_separation, actors=self.actor_names(world),
+                         limit=limit, budget=max(100, 800 // len(requests)))
 
     def watch_crew(self, t: float, world: WorldState) -> None:
         """Every ``replan_period_s`` (crew.toml) while drones of this process hold shots
@@ -1039,7 +1045,7 @@ class Runtime:
         other's way again (the rest where they are), and move those whose member changed,
         only if that leaves fewer of them in the way. A free placement stays: no camera
         wanders back when a drone lands."""
-        if t - self._crew_watched < self.crew_config.replan_period_s:
+        if t - self._crew_watched < self._crew_backoff:
             return
         self._crew_watched = t
         views = self._crew_views(t, world)
@@ -1055,12 +1061,21 @@ class Runtime:
             if not conflicts(m.eye, m.orientation, m.camera, m.subjects, others, radius,
                              self.navigator_config.min_separation).free:
                 bad.append(n)
+        period = self.crew_config.replan_period_s
         if not bad:
+            self._crew_backoff, self._crew_stuck = period, ()
             return
+        shots = tuple((n, self.drone_loops[n].sentence) for n in sorted(bad))
+        if shots == self._crew_stuck:
+            # the same drones on the same shots could not be placed better last time: look
+            # again less and less often (up to 8 periods), the search costs a tick
+            self._crew_backoff = min(8.0 * period, 2.0 * self._crew_backoff)
         requests = [views[n][0] for n in bad]
         choices = self._plan_crew(requests, fixed + [m for n, (_, m) in views.items() if n not in bad], world)
         if sum(not c.free for c in choices.values()) >= len(bad):
+            self._crew_stuck = shots
             return
+        self._crew_backoff, self._crew_stuck = period, ()
         for r in requests:
             d, c = self.drone_loops[r.name], choices[r.name]
             if c.spec != d.spec:

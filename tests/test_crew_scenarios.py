@@ -11,7 +11,7 @@ also flown alone, and a drone's link cut mid-shot (issue 16's "Must show").
 * ``crossing-3`` with D2's link cut mid-shot: D2 lands by its autopilot's failsafe, D1 and
   D3 keep their shots and their separation from D2.
 
-The eight flights are deterministic (lock-step), so they run two at a time in worker
+The nine flights are deterministic (lock-step), so they run two at a time in worker
 processes (tests/lockstep_pool.py).
 """
 
@@ -41,10 +41,28 @@ def alone(script: str, drone: str) -> str:
     return "\n".join(keep)
 
 
+#: dialogue-2's sentences given to no drone: a cast: block (the second sentence's
+#: placement is the nearer to D1's home), then an any: line when no drone is free
+CAST = """
+D1: takeoff 1.6
+D2: takeoff 1.6
+at 12s: cast:
+  MS on A screenleft and B screenright
+  MS on B screenright and A screenleft
+end
+at 20s: any: MS on A
+at 22s: D1: land
+at 22s: D2: land
+wait 4s
+"""
+
+
 def fly(job: tuple[str, str | None, bool]) -> dict:
     scenario, drone, cut = job
     script = load_scenario(scenario).script
-    if drone is not None:
+    if drone == "cast":
+        script = CAST
+    elif drone is not None:
         script = alone(script, drone)
     faults = [(FAULT_AT, "link D2 down")] if cut else []
     return run_virtual(run_lockstep(scenario, script=script, faults=faults))
@@ -52,7 +70,7 @@ def fly(job: tuple[str, str | None, bool]) -> dict:
 
 JOBS = [("crossing-3", None, False), ("crossing-3", None, True), ("crossing-3", "D1", False),
         ("crossing-3", "D2", False), ("crossing-3", "D3", False), ("dialogue-2", None, False),
-        ("dialogue-2", "D1", False), ("dialogue-2", "D2", False)]
+        ("dialogue-2", "D1", False), ("dialogue-2", "D2", False), ("dialogue-2", "cast", False)]
 
 
 @pytest.fixture(scope="module")
@@ -125,3 +143,16 @@ def test_crossing_3_a_lost_link_lands_that_drone_and_the_others_fly_on(flights):
         assert d["framing_error_rms"] <= 1.5 * clean["drones"][name]["framing_error_rms"], name
         assert d["closest_drones_m"]["D2"] >= 1.5, (name, d["closest_drones_m"])
         assert d["min_actor_distance_m"] >= SAFETY_RADIUS
+
+
+def test_a_cast_block_goes_to_the_drones_best_placed_and_any_waits_for_a_free_one(flights):
+    s = flights[("dialogue-2", "cast", False)]
+    cast = next(r for r in s["replies"] if r["line"].startswith("cast:"))
+    assert cast["ok"], cast
+    # D1 (home (2.6, -2.2)) is nearer the second sentence's placement, D2 the first's
+    assert cast["message"] == ("D2: MS on A screenleft and B screenright; D1: MS on B screenright and A screenleft"), cast
+    assert s["drones"]["D1"]["shot"] == "MS on B screenright and A screenleft"
+    assert s["drones"]["D2"]["shot"] == "MS on A screenleft and B screenright"
+    refused = next(r for r in s["replies"] if r["line"].startswith("any:"))
+    assert not refused["ok"] and "0 free drones" in refused["message"] and "D1 flies" in refused["message"], refused
+    assert s["drone_in_frame_ratio"] == 0.0
