@@ -456,8 +456,8 @@ class DroneLoop:
             return
         self._fly(spec, t, world, pose, self._planned(t, world, self.spec_asked))
         self.warnings = tuple(self.spec_asked.warnings) + ((message,) if message else ())
-        self.station.event(self.name, "info" if free else "warning",
-                           f"re-planned ({why}): {message or 'back to the sentence’s own placement'}")
+        said = message or "back to the sentence's own placement"
+        self.station.event(self.name, "info" if free else "warning", f"re-planned ({why}): {said}")
 
     # -- the tick -----------------------------------------------------------------
 
@@ -1216,8 +1216,8 @@ class Runtime:
         """``any:`` / ``cast:``: each sentence to a free drone of this process (flying, no
         shot), least total travel to the shots' placements, a path across another
         camera's line of sight costing more (groundstation/casting.py :func:`assign`);
-        then each is directed as if typed for that drone. Nothing is flown unless every
-        sentence is valid and has a drone."""
+        then each is directed as if typed for that drone. Every sentence is checked (its
+        PSL, its subjects' mocap, a drone for it) before any is flown."""
         free = [d for d in self.drone_loops.values()
                 if d.phase == "flying" and d.spec_asked is None and d.drone_pose(world) is not None]
         busy = {d.name: d.sentence for d in self.drone_loops.values() if d.spec_asked is not None}
@@ -1244,7 +1244,7 @@ class Runtime:
             self.event(name, "info", f"{cmd.word}: {sentence!r} given to {name}")
         if len(names) == 1:
             self._cast_to = names[0]
-            return f"{cmd.sentences[0]} (given to {names[0]}, the free drone best placed for it)", \
+            return f"{cmd.sentences[0]} (the free drone best placed for it)", \
                 tuple(w.split(": ", 1)[1] for w in notes)
         return "; ".join(parts), tuple(notes)
 
