@@ -174,8 +174,15 @@ def test_a_flood_of_garbage_foreign_and_spoofed_mavlink_does_not_take_the_drone(
     dropped = [e for e in events if e.startswith("MAVLink dropped:")]
     last = dropped[-1]
     counts = {k.strip(): int(v) for k, v in re.findall(r"([a-zA-Z ]+?) (\d+)(?:,|$| \()", last.split(": ", 1)[1])}
-    assert counts.get("impostor source", 0) > 40_000 and counts.get("foreign sysid", 0) > 15_000, last
-    assert counts.get("garbage", 0) > 10_000 and counts.get("bad CRC", 0) > 10_000, last
+    # most of the flood reached the station and was counted, each datagram by its reason, in
+    # the flood's own mix (half spoofed from the impostor, a sixth each foreign, garbage and
+    # bad CRC); shares, not counts: a slower machine drops more of the flood in the kernel
+    reasons = ("impostor source", "foreign sysid", "garbage", "bad CRC")
+    total = sum(counts.get(k, 0) for k in reasons)
+    assert total >= 0.6 * flood["sent"], (total, flood["sent"], last)
+    share = {k: counts.get(k, 0) / total for k in reasons}
+    assert 0.45 <= share["impostor source"] <= 0.55, (share, last)
+    assert all(0.12 <= share[k] <= 0.21 for k in reasons[1:]), (share, last)
     assert not any("setpoint stream stopped" in e or "refused" in e and "system id" in e for e in events), events
     # it held the shot within 0.3 m through the flood, and landed disarmed
     for run in (quiet, hostile):
