@@ -203,6 +203,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="draw a flight log: top-down paths, framing error, tracking (PNG)",
                        description="Plots of a flight log, like the paper's figures.")
     _delegate(p, "groundstation.report", command == "report")
+    p = sub.add_parser("edit", help="the programme's cut list of a flight log as OpenTimelineIO and a CMX 3600 EDL",
+                       description="The cuts of a flight log's programme, for an NLE: .otio and .edl.")
+    _delegate(p, "groundstation.cutlist", command == "edit")
     mocap = sub.add_parser("mocap", help="motion capture: record, replay, bridge, serve")
     msub = mocap.add_subparsers(dest="mocap_command", required=True)
     from groundstation.mocap import cli as mocap_cli
