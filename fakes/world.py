@@ -51,7 +51,7 @@ BOOT_S = 2.0
 MOCAP_NOISE_M = 0.0002  # m, 1 sigma per axis: Motive's jitter on a still rigid body
 
 
-def _jitter(pose: Pose, rng: random.Random) -> Pose:
+def mocap_jitter(pose: Pose, rng: random.Random) -> Pose:
     """A pose as a camera system measures it: never twice the same bytes (a real stream
     that repeats itself exactly is frozen, and the station treats it so)."""
     x, y, z = pose.position
@@ -122,7 +122,7 @@ class World:
         rng = random.Random(seed * 104729 + 7)
         for name, d in scenario.drones.items():
             sitl = self.sitls[name]
-            sources[d.body] = self._faulty(d.body, lambda t, s=sitl: _jitter(s.truth(), rng))
+            sources[d.body] = self._faulty(d.body, lambda t, s=sitl: mocap_jitter(s.truth(), rng))
         # Wall rate: scene rate x speed, at most 400 frames per wall second.
         self.natnet = NatNetServer(sources, rate_hz=min(natnet_rate_hz * self.speed, 400.0),
                                    time_scale=self.speed, seed=seed)

@@ -31,11 +31,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 async def _be_seen(sitl, body: str, rate_hz: float, config_dir: str | None) -> None:
     """Publish the airframe's truth as mocap rigid body ``body`` until cancelled: what an
-    OptiTrack would report of the real drone, stamped on this host's monotonic clock."""
+    OptiTrack would report of the real drone, stamped on this host's monotonic clock, with
+    its sub-millimetre jitter (as the simulated world's NatNet fake: a drone waiting on the
+    floor for its motors would otherwise send bit-identical frames, which the station
+    rightly calls a frozen stream and lands the drone for)."""
+    import random
     import time
 
     from groundstation.mocap.zenoh import PosePublisher, load_zenoh_config, open_session
     from groundstation.types import Pose
+
+    from ..world import mocap_jitter
+
+    rng = random.Random(body)
 
     cfg = load_zenoh_config(config_dir)
     session = open_session(cfg)
@@ -45,7 +53,7 @@ async def _be_seen(sitl, body: str, rate_hz: float, config_dir: str | None) -> N
             next_t = time.monotonic()
             while True:
                 truth = sitl.truth()
-                pub.put(body, Pose(time.monotonic(), truth.position, truth.orientation))
+                pub.put(body, mocap_jitter(Pose(time.monotonic(), truth.position, truth.orientation), rng))
                 next_t += period
                 await asyncio.sleep(max(0.0, next_t - time.monotonic()))
     finally:
