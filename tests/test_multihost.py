@@ -274,7 +274,8 @@ def test_two_station_hosts_a_mocap_host_and_a_remote_share_one_shoot(tmp_path):
     shots = {d: [r for r in tels if r["drone"] == d and r["w"] < w_kill and r["shot"]] for d in DRONES}
     for d, rs in shots.items():
         assert rs, (d, tails())
-        framed = [r["in_frame"] for r in rs[len(rs) // 2:]]
+        # a sample the station could not judge (in_frame None: no fresh pose that tick) counts as not framed
+        framed = [bool(r["in_frame"]) for r in rs[len(rs) // 2:]]
         assert sum(framed) / len(framed) > 0.9, (d, sum(framed) / len(framed))
         assert rs[-1]["p"][2] > 1.0, (d, rs[-1])
     # station 2 killed: its drones land on their autopilots' failsafes; station 1's fly on
