@@ -794,6 +794,13 @@ class AttitudeStream:
         if not self._open:
             raise StreamStopped("the stream is not open (use it inside 'async with')")
         now = self._clock()
+        if self._last_send is not None and now - self._last_send >= self.limit - 1e-4:
+            # the watchdog's own rule, checked here too: a producer that wakes from a stall
+            # before the watchdog's timer runs (asyncio runs I/O callbacks first) must not
+            # hide the gap the autopilot already saw
+            self._stop(f"no new setpoint for {(now - self._last_send) * 1000:.0f} ms "
+                       f"(period {self.period * 1000:.0f} ms)")
+            raise StreamStopped(self.fault)
         if self._last_t is not None and not cmd.t > self._last_t:
             self.rejected += 1
             self._stop(f"setpoint repeated: t = {cmd.t:.3f} s is not after the last one ({self._last_t:.3f} s)")

@@ -30,7 +30,7 @@ import itertools
 import math
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Collection, Iterable, Iterator, Mapping, Sequence
+from typing import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 
 from groundstation.config import ArenaConfig, ConfigError, load_raw, number
 from groundstation.framing import vec
@@ -293,6 +293,9 @@ class Request:
     camera: Camera
     poses: Mapping[str, Pose]
     current: ShotSpec | None = None
+    #: what else a member costs (the live editor: a shot a cut from the programme to it
+    #: would break a continuity rule with costs ``EDIT_COST``); None: nothing
+    extra: Callable[[ShotSpec, Vec], float] | None = None  # (member, camera position m) -> cost
 
 
 @dataclass(frozen=True)
@@ -340,6 +343,8 @@ def _options(req: Request, fixed: Sequence[CrewMember], cfg: CrewConfig, arena: 
                 continue
         # staying costs nothing more than the member itself; moving, a little per metre
         cost = member.cost + 0.5 * math.dist(pl.position, anchor) * (here is not None)
+        if req.extra is not None:
+            cost += req.extra(member.spec, pl.position)
         c = conflicts(pl.position, pl.orientation, req.camera, points, fixed, radius, separation)
         out.append(_Option(member, pl, cost, points, c))
     return out
@@ -362,6 +367,9 @@ def _clash(a: _Option, cam_a: Camera, b: _Option, cam_b: Camera, radius: float, 
 #: the search's penalties: a pair of drones in each other's way, or too close, costs this
 #: much more than any family member's distance from its sentence
 _SEEN, _CLOSE = 100.0, 10000.0
+#: a member a cut from the programme could not go to (groundstation/editor.py) costs this:
+#: more than any member's distance from its sentence, less than a drone in the way
+EDIT_COST = 30.0
 
 
 def plan_crew(requests: Sequence[Request], fixed: Sequence[CrewMember], cfg: CrewConfig, arena: ArenaConfig,

@@ -23,7 +23,7 @@ FILES = ("framing.toml", "camera.toml", "arena.toml")
 #: Files other parts of the project own (the SITL fake, the vehicle drivers): read by
 #: :func:`load_raw` like the others, parsed and validated by their owners.
 OTHER_FILES = ("sitl.toml", "vehicle.toml", "mocap.toml", "scenarios.toml", "control.toml", "planner.toml",
-               "station.toml", "crew.toml")
+               "station.toml", "crew.toml", "editor.toml")
 
 
 class ConfigError(ValueError):

@@ -29,7 +29,8 @@ class CutListError(ValueError):
 @dataclass(frozen=True)
 class Cut:
     """The programme cuts to ``drone`` at ``t`` (station s) on its shot ``sentence``;
-    ``reason`` says who cut and why (the operator, or the editor's rule)."""
+    ``reason`` says who cut and why (the operator, or the editor's rule). A ``drone`` of
+    "" is a cut to black (nothing on air: a gap in the timeline)."""
 
     t: float
     drone: str
@@ -80,6 +81,12 @@ def timeline(cuts: Sequence[Cut], end: float, *, rate: float = 25.0, name: str =
         length = frames[i + 1] - frames[i]
         if length == 0:
             continue  # a cut undone within the frame
+        if not c.drone:  # the programme went to black: a gap (none at the end: the end)
+            if i == len(cuts) - 1:
+                break
+            track.append(otio.schema.Gap(source_range=otio.opentime.TimeRange(
+                otio.opentime.RationalTime(0, rate), otio.opentime.RationalTime(length, rate))))
+            continue
         source_in = frames[i] - round(starts.get(c.drone, 0.0) * rate)
         if source_in < 0:
             raise CutListError(f"cut to {c.drone} at {c.t:.3f} s is before its recording started "
@@ -94,6 +101,13 @@ def timeline(cuts: Sequence[Cut], end: float, *, rate: float = 25.0, name: str =
         clip.metadata["cmx_3600"] = {"reel": c.drone[:8]}  # the EDL's reel: the drone (8 characters)
         track.append(clip)
     return tl
+
+
+def clips(tl: Any) -> list:
+    """The timeline's clips, in order (its gaps left out)."""
+    import opentimelineio as otio
+
+    return [x for x in tl.tracks[0] if isinstance(x, otio.schema.Clip)]
 
 
 def write(tl: Any, otio_path: str | Path | None = None, edl_path: str | Path | None = None) -> None:
@@ -149,6 +163,6 @@ def _run(args: argparse.Namespace) -> int:
     end = max(float(r.get("t", 0.0)) for r in records)
     tl = timeline(cuts, end, rate=rate, name=Path(args.log).stem, media=media)
     write(tl, args.otio, args.edl)
-    print(f"{len(tl.tracks[0])} clips, {tl.duration().to_timecode()} at {rate:g} fps"
+    print(f"{len(clips(tl))} clips, {tl.duration().to_timecode()} at {rate:g} fps"
           + (f" -> {args.otio}" if args.otio else "") + (f", {args.edl}" if args.edl else ""))
     return 0

@@ -16,8 +16,13 @@ animation*; Lino et al. 2011), each a small function, each configurable
   sizes; else the cut is a jump cut.
 * ``length``: the shot on air has run at least ``min_shot_s``. (``max_shot_s`` is when the
   automatic editor wants to cut: :func:`overdue`.)
-* ``settled``: the shot cut to is settled: its subjects in frame and its framing error
-  below ``settled_error``.
+* ``settled``: the shot cut to is settled: its transition ended, its subjects in frame
+  and its framing error below ``settled_error``.
+
+The programme (:class:`Programme`: what is on air since when, every cut) and the automatic
+editor (:func:`auto_cut`: cut once the shot on air has run ``auto_shot_s`` to the legal,
+settled shot off air longest; at once, whatever its length, when the shot on air lost its
+subjects) are values and functions too; the runtime holds the value and logs the cuts.
 
 Units: s, m, degrees in the config (radians inside), screen units.
 """
@@ -29,6 +34,7 @@ from dataclasses import dataclass, fields
 from typing import Callable, Mapping, Sequence
 
 from groundstation.config import ConfigError, number
+from groundstation.cutlist import Cut
 from groundstation.types import ShotSize, Vec3
 
 SIZES = tuple(ShotSize)  # tightest first: the size steps count along this
@@ -40,6 +46,7 @@ class EditorConfig:
 
     min_shot_s: float = 2.0
     max_shot_s: float = 12.0
+    auto_shot_s: float = 6.0  # the automatic editor's rhythm: it cuts after this long on air
     min_angle_deg: float = 30.0
     min_size_steps: int = 2
     neutral_deg: float = 10.0
@@ -60,13 +67,27 @@ def editor_config_from_table(table: Mapping, where: str = "editor") -> EditorCon
                 raise ConfigError(f"{where}.min_size_steps: must be a positive integer, got {value!r}")
             kwargs[key] = value
             continue
-        kwargs[key] = number(value, f"{where}.{key}", positive=key in ("max_shot_s", "settled_error"))
+        kwargs[key] = number(value, f"{where}.{key}", positive=key in ("max_shot_s", "auto_shot_s", "settled_error"))
         if kwargs[key] < 0:
             raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
     cfg = EditorConfig(**kwargs)
     if cfg.max_shot_s <= cfg.min_shot_s:
         raise ConfigError(f"{where}: max_shot_s {cfg.max_shot_s:g} must be above min_shot_s {cfg.min_shot_s:g}")
+    if not cfg.min_shot_s <= cfg.auto_shot_s <= cfg.max_shot_s:
+        raise ConfigError(f"{where}: auto_shot_s {cfg.auto_shot_s:g} must be within min_shot_s "
+                          f"{cfg.min_shot_s:g} .. max_shot_s {cfg.max_shot_s:g}")
     return cfg
+
+
+def load_editor_config(user_dir=None) -> EditorConfig:
+    """The defaults of ``editor.toml`` (``[editor]``) with the user folder's keys on top."""
+    from groundstation.config import load_raw
+
+    raw = load_raw(user_dir).get("editor.toml", {})
+    for key in raw:
+        if key != "editor":
+            raise ConfigError(f"editor.toml: unknown table {key!r} (known: editor)")
+    return editor_config_from_table(raw.get("editor", {}), "editor.toml: editor")
 
 
 @dataclass(frozen=True)
@@ -74,7 +95,8 @@ class ShotView:
     """What one drone shoots now: its ``drone``, the ``sentence``, the shot ``size``, the
     ``subjects`` (names, main first), where its camera is (``camera``, m) and the actors
     of the scene (``actors``: name -> eye point, m), whether its subjects are ``in_frame``
-    and its ``framing_error`` (screen units, None when unknown)."""
+    and its ``framing_error`` (screen units, None when unknown), its transition's
+    ``progress``."""
 
     drone: str
     sentence: str
@@ -84,6 +106,10 @@ class ShotView:
     actors: Mapping[str, Vec3]
     in_frame: bool = True
     framing_error: float | None = None
+    #: how far its transition to the shot has come (0..1; None: none, the shot is held);
+    #: the framing error is measured against the transition's present composition, so a
+    #: shot on its way is not settled however small its error
+    progress: float | None = None
 
 
 @dataclass(frozen=True)
@@ -167,7 +193,11 @@ def length_rule(on_air_for: float, cfg: EditorConfig) -> Decision:
 
 
 def settled_rule(nxt: ShotView, cfg: EditorConfig) -> Decision:
-    """The shot cut to has its subjects in frame and its framing error under the threshold."""
+    """The shot cut to has arrived (its transition ended), its subjects in frame and its
+    framing error under the threshold."""
+    if nxt.progress is not None and nxt.progress < 1.0:
+        return Decision(False, "settled", f"{nxt.drone} is still on its way to its shot "
+                                          f"({nxt.progress:.0%} of the transition)")
     if not nxt.in_frame:
         return Decision(False, "settled", f"{nxt.drone} does not have its subjects in frame")
     if nxt.framing_error is None or nxt.framing_error > cfg.settled_error:
@@ -196,3 +226,76 @@ def may_cut(on_air: ShotView | None, on_air_for: float, nxt: ShotView, cfg: Edit
 def overdue(on_air_for: float, cfg: EditorConfig) -> bool:
     """The shot on air has run its ``max_shot_s``: the automatic editor should cut."""
     return on_air_for >= cfg.max_shot_s
+
+
+def cut_legal(on_air: ShotView, nxt: ShotView, cfg: EditorConfig) -> Decision:
+    """The rules between two shots only (line, jump), whatever their lengths and framing:
+    what the planner asks of the drones off air, so that a cut to them is legal when they
+    have settled."""
+    for rule in (line_rule, jump_rule):
+        d = rule(on_air, nxt, cfg)
+        if not d.ok:
+            return d
+    return ALLOWED
+
+
+#: the drone of a cut to nothing: the programme goes to black (the shot on air ended and
+#: no other is settled); a gap in the cut list
+BLACK = ""
+
+
+@dataclass(frozen=True)
+class Programme:
+    """The programme: the drone ``on_air`` (None before the first cut) ``since`` (station
+    s), whether the automatic editor cuts (``auto``), and every ``cuts`` so far."""
+
+    on_air: str | None = None
+    since: float = 0.0
+    auto: bool = False
+    cuts: tuple[Cut, ...] = ()
+
+    def on_air_for(self, t: float) -> float:
+        """Seconds the shot on air has run at ``t`` (0 with nothing on air)."""
+        return 0.0 if self.on_air is None else max(0.0, t - self.since)
+
+    def cut(self, t: float, drone: str, sentence: str, reason: str) -> "Programme":
+        """The programme after a cut to ``drone`` at ``t`` (:data:`BLACK`: to nothing)."""
+        return Programme(drone or None, t, self.auto, self.cuts + (Cut(t, drone, sentence, reason),))
+
+    def last_on_air(self, drone: str) -> float:
+        """When ``drone`` last went on air (-inf: never)."""
+        return max((c.t for c in self.cuts if c.drone == drone), default=-math.inf)
+
+
+def auto_cut(prog: Programme, t: float, views: Mapping[str, ShotView], cfg: EditorConfig
+             ) -> tuple[str, str] | None:
+    """The automatic editor at ``t``: (drone, reason) to cut to now, or None.
+
+    ``views``: every drone offering a shot now (the one on air among them while it still
+    shoots). Nothing on air: the first settled shot. The shot on air lost (its drone no
+    longer shoots, or its subjects left the frame): at once, to a settled shot the line and
+    jump rules allow (else to any settled shot: a programme showing no subjects is worse
+    than a continuity error, and the reason says so); a drone that no longer shoots and
+    nothing settled to cut to: to :data:`BLACK` (the end of the take). Otherwise once it has run
+    ``auto_shot_s``: to the shot off air longest that :func:`may_cut` allows (ties: the
+    smaller framing error). None when no shot qualifies: the shot on air runs on."""
+    settled = {n: v for n, v in views.items() if n != prog.on_air and settled_rule(v, cfg).ok}
+    order = sorted(settled, key=lambda n: (prog.last_on_air(n), settled[n].framing_error or 0.0, n))
+    if prog.on_air is None:
+        return (order[0], "auto: the first settled shot") if order else None
+    here = views.get(prog.on_air)
+    if here is None or not here.in_frame:
+        why = f"{prog.on_air} {'no longer shoots' if here is None else 'lost its subjects'}"
+        for n in order:
+            if here is None or cut_legal(here, settled[n], cfg).ok:
+                return n, f"auto: {why}"
+        if order:
+            return order[0], f"auto: {why}; no legal shot, cut to the settled one"
+        return (BLACK, f"auto: {why} and no shot is settled: black") if here is None else None
+    ran = prog.on_air_for(t)
+    if ran < cfg.auto_shot_s:
+        return None
+    for n in order:
+        if may_cut(here, ran, settled[n], cfg).ok:
+            return n, f"auto: {prog.on_air}'s shot ran {ran:.1f} s; {n} offers a legal, settled shot"
+    return None

@@ -89,6 +89,9 @@ CONTROLS: dict[str, tuple[str, str]] = {
     "camera": ("camera NAME", "preview / record the camera of drone NAME"),
     "record": ("record start|stop", "start or stop the drone's camera recording (marked in the log)"),
     "kill": ("kill [confirm]", "EMERGENCY: stop the motors in the air (asks to confirm)"),
+    "cut": ("cut to DRONE", "put DRONE's shot on air (refused with the editing rule it breaks)"),
+    "air": ("air", "what is on air, since when, and the cuts so far"),
+    "auto": ("auto on|off", "the editor cuts between the drones' shots by itself (on) or not"),
     "status": ("status", "the drone's full status line"),
     "help": ("help [WORD]", "this text, or one command's"),
     "script": ("script FILE | script stop", "run a script of commands and sentences (or stop it)"),
@@ -96,7 +99,8 @@ CONTROLS: dict[str, tuple[str, str]] = {
     "quit": ("quit", "leave the prompt (Ctrl-D too)"),
 }
 
-_NO_ARGS = ("arm", "disarm", "land", "status", "quit")
+_NO_ARGS = ("arm", "disarm", "land", "status", "quit", "air")
+_CUT_TO = re.compile(r"^to\s+(\S+)$", re.I)
 _DRONE_PREFIX = re.compile(r"^\s*([^\W\d][\w-]*)\s*:\s*(.*)$", re.S)
 _SECONDS = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)\s*(s|secs?|seconds?)?$", re.I)
 _METRES = re.compile(r"^([-+]?(?:\d+(?:\.\d*)?|\.\d+))\s*(m|metres?|meters?)?$", re.I)
@@ -156,6 +160,16 @@ def parse_line(line: str, drones: Sequence[str], default_drone: str) -> Operator
     word, _, rest = text.partition(" ")
     name = word.lower()
     rest = rest.strip()
+    if name == "cut":
+        # "cut to D2" puts a drone on air; "cut to MS on A" is the PSL's cut (a sentence)
+        c = _CUT_TO.match(rest)
+        if not c:
+            return _sentence(drone, text, word)
+        return Control(drone, name, (_known_drone(c.group(1), drones, "cut to: "),))
+    if name == "auto":
+        if rest.lower() not in ("on", "off"):
+            raise OperatorError(f"auto: say 'auto on' or 'auto off', got {rest!r}")
+        return Control(drone, name, (rest.lower(),))
     if name not in CONTROLS or (name == "hold" and rest):
         return _sentence(drone, text, word)
     if name in _NO_ARGS or name == "hold":
@@ -228,6 +242,8 @@ def format_command(cmd: OperatorCommand) -> str:
     if isinstance(cmd, Cast):
         return f"{cmd.word}: {'; '.join(cmd.sentences)}"
     args = [f"{a:g}s" if cmd.name == "wait" else (f"{a:g}" if isinstance(a, float) else str(a)) for a in cmd.args]
+    if cmd.name == "cut":
+        args = ["to", *args]
     return " ".join([cmd.name, *args])
 
 
@@ -503,6 +519,14 @@ def _completer(station: Station):
                 options = ["start", "stop"]
             elif words[0].lower() == "kill" and len(words) == 1:
                 options = ["confirm"]
+            elif words[0].lower() == "auto" and len(words) == 1:
+                options = ["on", "off"]
+            elif words[0].lower() == "cut" and len(words) == 1:
+                options = ["to"]
+            elif words[0].lower() == "cut" and len(words) == 2:
+                options = list(station.drones) + psl  # a drone on air, or the PSL's cut
+            elif words[0].lower() == "cut":
+                options = list(station.actors) + psl
             elif words[0].lower() == "help" and len(words) == 1:
                 options = list(CONTROLS) + ["psl"]
             elif words[0].lower() in CONTROLS and words[0].lower() != "hold":

@@ -46,6 +46,7 @@ from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
 from groundstation.casting import (Candidate, CastingError, CrewMember, Request, assign, conflicts, load_crew_config,
                                    plan_crew, subject_points)
 from groundstation.crew import CrewBoard, CrewLink, CrewState, others
+from groundstation.editor import Programme, ShotView, auto_cut, cut_legal, load_editor_config, may_cut
 from groundstation.types import AttitudeCommand, NavSetpoint, Pose, PoseFrame, ShotSpec, Vec3, WorldState
 from groundstation.world import Tracker, load_tracker_config
 
@@ -549,6 +550,8 @@ class DroneLoop:
             self.phase = "ground"
             self.estimator, self.nav_state, self.last_command = None, None, None
             st.event(self.name, "info", "landed and disarmed")
+        if st.programme.auto:
+            st.edit(t, world)
         if prof is not None:
             t0 = time.perf_counter_ns()
         self._publish(t, world, pose, status, setpoint, goal, command)
@@ -868,6 +871,11 @@ class Runtime:
         self._crew_backoff = self.crew_config.replan_period_s  # s until the next look
         self._crew_stuck: tuple = ()  # the drones (and shots) the last look could not place better
         self._cast_to = ""  # the drone an any: line went to (its reply's drone)
+        self.editor_config = load_editor_config(config_dir)
+        #: the programme: the drone on air, the cuts (groundstation/editor.py)
+        self.programme = Programme()
+        self._edited_at = -math.inf  # station s: the automatic editor last looked
+        self.log_path = Path(log_path) if log_path else None
         self.safety_config: SafetyConfig = load_safety_config(config_dir)
         self.actor_radius = config.arena.actor_radius
         self.interpolation = interpolation
@@ -1000,7 +1008,7 @@ class Runtime:
                                      self.actor_names(world))
             except PlacementError:
                 continue
-            out[d.name] = (Request(d.name, d.spec_asked, d.camera, view.bodies, d.spec),
+            out[d.name] = (Request(d.name, d.spec_asked, d.camera, view.bodies, d.spec, self._editorial(d, world)),
                            CrewMember(d.name, pl.position, pl.position, pl.orientation, d.camera,
                                       subject_points(d.spec, view.bodies)))
         return out
@@ -1015,11 +1023,13 @@ class Runtime:
         fixed = self.crew_fixed(world, t, set(views) | {d.name})
         if not views and not fixed:
             return None
-        mine = Request(d.name, spec, d.camera, planned.bodies)
+        mine = Request(d.name, spec, d.camera, planned.bodies, extra=self._editorial(d, world))
         choice = self._plan_crew([mine], fixed + [m for _, m in views.values()], world)[d.name]
         self._crew_watched = t
         c = choice.conflicts
-        involved = [n for n in views if n in set(c.in_image + c.occluding + c.seen_by + c.blocking + c.too_close)]
+        # the drone on air is never moved to make room: the programme would show it
+        involved = [n for n in views if n in set(c.in_image + c.occluding + c.seen_by + c.blocking + c.too_close)
+                    and n != self.programme.on_air]
         if choice.free or not involved:
             return choice
         requests = [mine] + [views[n][0] for n in involved]
@@ -1055,12 +1065,19 @@ class Runtime:
             return  # a drone on its way: its transition was planned among the others already
         fixed = self.crew_fixed(world, t, set(views))
         radius = self.crew_config.drone_radius + self.crew_config.image_margin
-        bad = []
-        for n, (_, m) in views.items():
+        bad, illegal, why = [], 0, {}
+        for n, (r, m) in views.items():
+            if n == self.programme.on_air:
+                continue  # the drone on air stays: the others make room
             others = [o for k, (_, o) in views.items() if k != n] + fixed
-            if not conflicts(m.eye, m.orientation, m.camera, m.subjects, others, radius,
-                             self.navigator_config.min_separation).free:
+            unfree = not conflicts(m.eye, m.orientation, m.camera, m.subjects, others, radius,
+                                   self.navigator_config.min_separation).free
+            # a shot the programme could not cut to (the line, the jump rule) is asked again
+            wrong = r.extra is not None and r.extra(r.current or r.spec, m.position) > 0.0
+            if unfree or wrong:
                 bad.append(n)
+                illegal += unfree + wrong
+                why[n] = "a drone in the way" if unfree else f"a cut from {self.programme.on_air} on air"
         period = self.crew_config.replan_period_s
         if not bad:
             self._crew_backoff, self._crew_stuck = period, ()
@@ -1072,14 +1089,122 @@ class Runtime:
             self._crew_backoff = min(8.0 * period, 2.0 * self._crew_backoff)
         requests = [views[n][0] for n in bad]
         choices = self._plan_crew(requests, fixed + [m for n, (_, m) in views.items() if n not in bad], world)
-        if sum(not c.free for c in choices.values()) >= len(bad):
+        after = sum((not c.free) + (r.extra is not None and r.extra(c.spec, c.placement.position) > 0.0)
+                    for r, c in ((r, choices[r.name]) for r in requests))
+        if after >= illegal:
             self._crew_stuck = shots
             return
         self._crew_backoff, self._crew_stuck = period, ()
         for r in requests:
             d, c = self.drone_loops[r.name], choices[r.name]
             if c.spec != d.spec:
-                d.refly(t, world, c.spec, "a drone in the way", c.message, c.free)
+                d.refly(t, world, c.spec, why[r.name], c.message, c.free)
+
+    # -- the programme (live editing, groundstation/editor.py) -----------------------
+
+    def shot_view(self, d: DroneLoop, world: WorldState) -> ShotView | None:
+        """What ``d`` offers the programme now: its shot, where its camera is, the actors,
+        whether its subjects are in frame and its framing error (its last telemetry,
+        measured through the camera as mounted); None when it shoots nothing."""
+        spec = d.spec_asked
+        pose = d.drone_pose(world)
+        if spec is None or pose is None or not d.in_command():
+            return None
+        tel = d.telemetry
+        actors = {n: eye_point(world.bodies[n]) for n in self.actor_names(world) if n in world.bodies}
+        return ShotView(d.name, d.sentence, spec.size, tuple(x.name for x in spec.subjects), pose.position, actors,
+                        bool(tel is not None and tel.in_frame),
+                        None if tel is None else tel.framing_error, d.progress)
+
+    def _views(self, world: WorldState) -> dict[str, ShotView]:
+        out = {}
+        for d in self.drone_loops.values():
+            v = self.shot_view(d, world)
+            if v is not None:
+                out[d.name] = v
+        return out
+
+    def edit(self, t: float, world: WorldState) -> None:
+        """The automatic editor, once per station tick time: cut when
+        :func:`groundstation.editor.auto_cut` says so."""
+        if t <= self._edited_at:
+            return
+        self._edited_at = t
+        choice = auto_cut(self.programme, t, self._views(world), self.editor_config)
+        if choice is not None:
+            self.cut(t, choice[0], choice[1])
+
+    def cut(self, t: float, drone: str, reason: str) -> None:
+        """Put ``drone`` on air at ``t`` (editor.BLACK: nothing): the programme, an event,
+        the flight log's ``cut``."""
+        sentence = self.drone_loops[drone].sentence if drone else ""
+        self.programme = self.programme.cut(t, drone, sentence, reason)
+        self.event(drone or None, "info", f"on air ({reason})" if drone else f"programme to black ({reason})",
+                   log_it=False)
+        if self.flightlog is not None:
+            self.flightlog.append({"kind": "cut", "t": t, "drone": drone, "sentence": sentence, "reason": reason})
+
+    def _cut_command(self, name: str, t: float, world: WorldState) -> str:
+        """``cut to NAME``: the editor's rules say whether; a one-line refusal names the rule."""
+        d = self.drone_loops[name]
+        if d.phase != "flying":
+            raise RuntimeError(f"{name} is not flying ({d.phase})")
+        view = self.shot_view(d, world)
+        if view is None:
+            raise RuntimeError(f"{name} shoots nothing (give it a shot first)" if d.in_command()
+                               else f"the station does not fly {name} now (safety {d.safety_label})")
+        prog = self.programme
+        here = None if prog.on_air is None else self.shot_view(self.drone_loops[prog.on_air], world)
+        if prog.on_air is not None and here is None:
+            decision = may_cut(None, 0.0, view, self.editor_config)  # the shot on air is gone
+        else:
+            decision = may_cut(here, prog.on_air_for(t), view, self.editor_config)
+        if not decision.ok:
+            raise RuntimeError(str(decision))  # "settled rule: D2 is still on its way ..."
+        self.cut(t, name, "the director")
+        return f"on air: {view.sentence}"
+
+    def _air(self, t: float) -> str:
+        p = self.programme
+        auto = f"auto {'on' if p.auto else 'off'}, {len(p.cuts)} cut{'s' if len(p.cuts) != 1 else ''}"
+        if p.on_air is None:
+            return f"nothing on air ({auto})"
+        d = self.drone_loops.get(p.on_air)
+        shot = d.sentence if d is not None and d.sentence else "no shot"
+        return f"on air: {p.on_air} {shot!r} for {p.on_air_for(t):.1f} s ({auto})"
+
+    def _editorial(self, d: DroneLoop, world: WorldState) -> Callable | None:
+        """The cost the crew planner adds to a member of ``d``'s shot a cut from the drone on
+        air could not go to (the line or jump rule): so the drones off air prepare shots a
+        cut may go to. None while nothing (or ``d`` itself) is on air."""
+        from groundstation.casting import EDIT_COST
+        on = self.programme.on_air
+        if on is None or on == d.name or on not in self.drone_loops:
+            return None
+        here = self.shot_view(self.drone_loops[on], world)
+        if here is None:
+            return None
+        actors = here.actors
+        cfg = self.editor_config
+
+        def cost(spec: ShotSpec, position: Vec3) -> float:
+            view = ShotView(d.name, "", spec.size, tuple(x.name for x in spec.subjects), position, actors)
+            return 0.0 if cut_legal(here, view, cfg).ok else EDIT_COST
+        return cost
+
+    def _write_cut_list(self) -> None:
+        """``sim`` and ``fly``: the programme's cut list beside the flight log (LOG.otio,
+        LOG.edl), when there were cuts; a failure is said, never raised."""
+        if self.log_path is None or not self.programme.cuts:
+            return
+        from groundstation.cutlist import CutListError, clips, timeline, write
+        otio_path, edl_path = self.log_path.with_suffix(".otio"), self.log_path.with_suffix(".edl")
+        try:
+            tl = timeline(self.programme.cuts, self.clock.now(), name=self.log_path.stem)
+            write(tl, otio_path, edl_path)
+            self.event(None, "info", f"cut list: {len(clips(tl))} clips -> {otio_path}, {edl_path}")
+        except (CutListError, OSError, ImportError) as exc:
+            self.event(None, "warning", f"cut list not written: {exc}")
 
     def scene(self) -> Scene:
         t = self.clock.now()
@@ -1101,8 +1226,12 @@ class Runtime:
                 except Exception:  # noqa: BLE001 - a preview is only a drawing
                     pass
         a = self.config.arena
+        p = self.programme
+        programme = {"on_air": p.on_air, "since": p.since, "auto": p.auto,
+                     "cuts": [{"t": c.t, "drone": c.drone, "sentence": c.sentence, "reason": c.reason}
+                              for c in p.cuts[-50:]]}
         return Scene(t, tuple(a.size), tuple(getattr(self.navigator_config, "obstacles", ()) or ()),
-                     actors, heads, self.actor_radius, tuple(cams), paths)
+                     actors, heads, self.actor_radius, tuple(cams), paths, programme)
 
     async def execute(self, line: str, drone: str | None = None) -> Reply:
         """One operator line: a control word or a PSL sentence (see groundstation/operator.py).
@@ -1157,6 +1286,20 @@ class Runtime:
             return "selected", ()
         if name in ("status", "help", "wait", "script"):
             return self._describe(cmd), ()
+        if name == "air":
+            return self._air(t), ()
+        if name == "auto":
+            on = args[0] == "on"
+            if on and len(self.drone_loops) < 2:
+                raise RuntimeError(f"auto on: the editor cuts between two drones or more; this station flies "
+                                   f"only {', '.join(self.drone_loops) or 'none'}")
+            self.programme = replace(self.programme, auto=on)
+            self._edited_at = -math.inf
+            self.event(None, "info", f"automatic editor {'on' if on else 'off'}")
+            return f"auto {'on' if on else 'off'}: " + self._air(t), ()
+        if name == "cut":
+            self._cast_to = args[0]
+            return self._cut_command(args[0], t, world), ()
         d = self.drone_loops[cmd.drone]
         if name == "arm":
             await d.vehicle.set_mode("GUIDED_NOGPS" if d.vehicle.dialect.name == "ardupilot" else "POSCTL")
@@ -1596,6 +1739,7 @@ class Runtime:
         if self._zenoh is not None:
             self._zenoh.close()
             self._zenoh = None
+        self._write_cut_list()
         if self.flightlog is not None:
             self.flightlog.close()
 

@@ -88,6 +88,11 @@ class Collector:
     #: while this drone was airborne, the closest each other drone came (m, mocap
     #: positions, the other wherever it was: flying, landing, on the floor)
     closest: dict = field(default_factory=dict)
+    #: the programme (live editing): the on-air drone's ticks, those with its subjects in
+    #: frame (the camera as mounted), those whose image held another drone
+    ticks_on_air: int = 0
+    ticks_on_air_in_frame: int = 0
+    ticks_on_air_drone_seen: int = 0
 
     def __call__(self, tel: Telemetry, rt: Runtime) -> None:
         self.t_first = tel.t if self.t_first is None else self.t_first
@@ -97,7 +102,13 @@ class Collector:
             if mine is None:
                 mine = self.per_drone[tel.drone] = Collector(self.arena, self.actor_radius, self.rate_hz,
                                                              per_drone=None)
+            seen_before = mine.ticks_drone_in_frame + mine.ticks_moving_drone_in_frame
             mine(tel, rt)
+            if rt.programme.on_air == tel.drone:
+                self.ticks_on_air += 1
+                self.ticks_on_air_in_frame += bool(tel.in_frame)
+                self.ticks_on_air_drone_seen += mine.ticks_drone_in_frame + mine.ticks_moving_drone_in_frame \
+                    > seen_before
         d = rt.drone_loops[tel.drone]
         airborne = d.phase == "flying" and tel.position is not None and tel.position[2] > 0.3
         if not airborne:
@@ -139,7 +150,6 @@ class Collector:
                 self.aim_errors.append(tel.aim_error_deg)
             if tel.plan_framing_error is not None:
                 self.plan_errors.append(tel.plan_framing_error)
-
 
     def _crew_view(self, tel: Telemetry, rt: Runtime, d: Any, world: Any) -> None:
         """Whether this shot tick's image holds another drone, or one hides a subject."""
@@ -235,6 +245,14 @@ def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
         "kept_up": kept_up,
         "safety_radius_m": c.actor_radius,
         "drones": drones,
+        # live editing: the cuts, and the on-air drone's ticks (None before the first cut)
+        "programme": {
+            "cuts": len(rt.programme.cuts),
+            "on_air_ticks": c.ticks_on_air,
+            "on_air_in_frame_ratio": c.ticks_on_air_in_frame / c.ticks_on_air if c.ticks_on_air else None,
+            "on_air_drone_in_frame_ratio": c.ticks_on_air_drone_seen / c.ticks_on_air if c.ticks_on_air else None,
+            "on_air": [[cut.t, cut.drone, cut.reason] for cut in rt.programme.cuts],
+        } if rt.programme.cuts else None,
         "events": [f"{t:.2f} {d or '-'} {lvl}: {m}" for t, d, lvl, m in rt.events if lvl != "info"][-50:],
     }
 

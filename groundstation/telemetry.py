@@ -179,6 +179,9 @@ class Scene:
     actor_radius: float = 1.0
     cameras: Sequence[CameraView] = ()
     paths: Mapping[str, Sequence[Vec3]] = field(default_factory=dict)
+    #: the programme (groundstation/editor.py): {"on_air": drone or None, "since": s,
+    #: "auto": bool, "cuts": [{"t", "drone", "sentence", "reason"}, ...] (the last 50)}
+    programme: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return _clean(asdict(self))
@@ -195,7 +198,8 @@ class Scene:
                      {str(k): vec3(v) for k, v in (d.get("actors") or {}).items()},
                      {str(k): float(v) for k, v in (d.get("actor_headings") or {}).items()},
                      float(d.get("actor_radius", 1.0)), cams,
-                     {str(k): tuple(vec3(p) for p in v) for k, v in (d.get("paths") or {}).items()})
+                     {str(k): tuple(vec3(p) for p in v) for k, v in (d.get("paths") or {}).items()},
+                     dict(d.get("programme") or {}))
 
 
 class Station(Protocol):

@@ -1,6 +1,7 @@
 import os
 import sys
 
+import pytest
 from hypothesis import settings
 
 # Let `from strategies import ...` work whichever way pytest is started.
@@ -11,3 +12,34 @@ sys.path.insert(0, os.path.dirname(__file__))
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(session, config, items):
+    """The lock-step flights of the modules that declare ``LOCKSTEP`` start in the
+    background now (tests/lockstep_pool.py), and those modules' tests run last: the
+    flights fill the idle time of the real-time tests before them. After ``-k``/``-m``
+    deselection (trylast), so only the selected modules' flights are flown."""
+    import lockstep_pool
+
+    early, late, modules = [], [], []
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and hasattr(module, "LOCKSTEP"):
+            late.append(item)
+            if module not in modules:
+                modules.append(module)
+        else:
+            early.append(item)
+    items[:] = early + late
+    if config.option.collectonly:
+        return
+    for module in modules:
+        for fly, jobs in module.LOCKSTEP:
+            lockstep_pool.submit(fly, jobs)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    import lockstep_pool
+
+    lockstep_pool.shutdown()

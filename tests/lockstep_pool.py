@@ -1,21 +1,87 @@
-"""Lock-step flights (groundstation.sim.run_lockstep) two at a time, each in its own
-worker process: they are deterministic on virtual time, so flying them side by side on
-this two-core machine changes no figure and halves the wall time of the test files that
-fly many (the closed-loop and crew scenario tests). Workers are spawned, not forked: the
-test process may hold threads (zenoh, asyncio) a fork would copy mid-lock."""
+"""Lock-step flights (groundstation.sim.run_lockstep) in the background, two worker
+processes at the lowest CPU priority, while the rest of the suite runs.
+
+They are deterministic on virtual time: neither the machine's load nor their priority
+changes a figure. Most of the suite runs in real time and leaves this two-core machine's
+cores idle much of the time (sleeping on a 50 Hz loop); the lock-step flights fill that
+idle time instead of adding their own. A test module declares its flights in
+``LOCKSTEP`` (a list of ``(fly, jobs)``); tests/conftest.py submits them all once
+collection is done and runs those modules' tests last, by when their flights are flown.
+A module's fixture asks for its results with :func:`fly_all`, which waits for them (or
+flies them now when they were not submitted: the module was run some other way).
+
+Workers are spawned, not forked: the test process may hold threads (zenoh, asyncio) a fork
+would copy mid-lock; ``fly`` must be a module-level function of an importable module
+(tests/ is on sys.path, see conftest.py). Logs go to :func:`folder`, one session folder.
+"""
 
 from __future__ import annotations
 
 import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
+import os
+import shutil
+import tempfile
+from concurrent.futures import Future, ProcessPoolExecutor
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 WORKERS = 2
 
+_pool: ProcessPoolExecutor | None = None
+_futures: dict[tuple, Future] = {}
+_folder: Path | None = None
 
-def fly_all(fly: Callable[[Any], Any], jobs: Sequence[Any], workers: int = WORKERS) -> list:
-    """``[fly(job) for job in jobs]``, ``workers`` at a time; ``fly`` must be a module-level
-    function of an importable module (tests/ is on sys.path, see conftest.py)."""
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        return list(pool.map(fly, jobs))
+
+def _low_priority() -> None:
+    os.nice(19)  # the real-time tests come first; these only fill the idle time
+
+
+def folder(name: str) -> str:
+    """A folder for one flight's files, the same for the whole session (made once)."""
+    global _folder
+    if _folder is None:
+        _folder = Path(tempfile.mkdtemp(prefix="lockstep-"))
+    path = _folder / name
+    path.mkdir(parents=True, exist_ok=True)
+    return str(path)
+
+
+def _key(fly: Callable, job: Any) -> tuple:
+    return (fly.__module__, fly.__qualname__, job)
+
+
+def submit(fly: Callable[[Any], Any], jobs: Sequence[Any]) -> None:
+    """Start flying ``jobs`` in the background (those not already started)."""
+    global _pool
+    if _pool is None:
+        _pool = ProcessPoolExecutor(max_workers=WORKERS, mp_context=multiprocessing.get_context("spawn"),
+                                    initializer=_low_priority)
+    for job in jobs:
+        if _key(fly, job) not in _futures:
+            _futures[_key(fly, job)] = _pool.submit(fly, job)
+
+
+def fly_all(fly: Callable[[Any], Any], jobs: Sequence[Any]) -> list:
+    """``[fly(job) for job in jobs]``, from the background flights (started now if they
+    were not)."""
+    submit(fly, jobs)
+    return [_futures[_key(fly, job)].result() for job in jobs]
+
+
+def shutdown() -> None:
+    """Stop the workers (a flight nobody waited for is not finished) and remove the folder."""
+    global _pool, _folder
+    pool, _pool = _pool, None
+    if pool is not None:
+        for f in _futures.values():
+            f.cancel()
+        processes = list(getattr(pool, "_processes", {}).values())  # running flights: stopped, not waited for
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            p.terminate()
+        for p in processes:
+            p.join(5)
+    _futures.clear()
+    if _folder is not None:
+        shutil.rmtree(_folder, ignore_errors=True)
+        _folder = None

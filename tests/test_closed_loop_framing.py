@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from lockstep_pool import fly_all
+from lockstep_pool import fly_all, folder
 
 from groundstation.clock import run_virtual
 from groundstation.config import load_config
@@ -53,11 +53,14 @@ def fly(job: tuple[str, str, str]) -> tuple[dict, list]:
     return out, ticks
 
 
+JOBS = [(n, a, folder(f"framing-{n}-{a}-gimbal3")) for n in SCENARIOS for a in AUTOPILOTS]
+LOCKSTEP = [(fly, JOBS)]  # flown in the background while the suite runs (tests/lockstep_pool.py)
+
+
 @pytest.fixture(scope="module", autouse=True)
-def _fly_them_all(tmp_path_factory):
-    """Every scenario of this file on both personalities, flown before its tests, two at a time."""
-    jobs = [(n, a, str(tmp_path_factory.mktemp(f"{n}-{a}-gimbal3"))) for n in SCENARIOS for a in AUTOPILOTS]
-    for (n, a, _), run in zip(jobs, fly_all(fly, jobs)):
+def _fly_them_all():
+    """Every scenario of this file on both personalities, flown in the background before its tests."""
+    for (n, a, _), run in zip(JOBS, fly_all(fly, JOBS)):
         RUNS[n, a] = run
 
 

@@ -20,7 +20,7 @@ kinematic camera can hold already has an RMS of 0.37 (tests/test_transitions.py)
 from __future__ import annotations
 
 import pytest
-from lockstep_pool import fly_all
+from lockstep_pool import fly_all, folder
 
 from groundstation.clock import run_virtual
 from groundstation.config import load_config
@@ -46,11 +46,14 @@ def fly(job: tuple[str, str, str]) -> dict:
     return run_virtual(run_lockstep(name, log_path=f"{folder}/{name}.gslog", config_dir=config_dir))
 
 
+JOBS = [(n, a, folder(f"paper-{n}-{a}")) for n in SCENARIOS for a in AUTOPILOTS]
+LOCKSTEP = [(fly, JOBS)]  # flown in the background while the suite runs (tests/lockstep_pool.py)
+
+
 @pytest.fixture(scope="module", autouse=True)
-def _fly_them_all(tmp_path_factory):
-    """Every scenario of this file flown before its tests, two at a time."""
-    jobs = [(n, a, str(tmp_path_factory.mktemp(f"{n}-{a}"))) for n in SCENARIOS for a in AUTOPILOTS]
-    for (n, a, _), out in zip(jobs, fly_all(fly, jobs)):
+def _fly_them_all():
+    """Every scenario of this file, flown in the background before its tests."""
+    for (n, a, _), out in zip(JOBS, fly_all(fly, JOBS)):
         RUNS[n, a] = out
 
 

@@ -11,8 +11,8 @@ also flown alone, and a drone's link cut mid-shot (issue 16's "Must show").
 * ``crossing-3`` with D2's link cut mid-shot: D2 lands by its autopilot's failsafe, D1 and
   D3 keep their shots and their separation from D2.
 
-The nine flights are deterministic (lock-step), so they run two at a time in worker
-processes (tests/lockstep_pool.py).
+The nine flights are deterministic (lock-step), so they are flown in the background while
+the rest of the suite runs (tests/lockstep_pool.py).
 """
 
 from __future__ import annotations
@@ -71,6 +71,7 @@ def fly(job: tuple[str, str | None, bool]) -> dict:
 JOBS = [("crossing-3", None, False), ("crossing-3", None, True), ("crossing-3", "D1", False),
         ("crossing-3", "D2", False), ("crossing-3", "D3", False), ("dialogue-2", None, False),
         ("dialogue-2", "D1", False), ("dialogue-2", "D2", False), ("dialogue-2", "cast", False)]
+LOCKSTEP = [(fly, JOBS)]  # flown in the background while the suite runs (tests/lockstep_pool.py)
 
 
 @pytest.fixture(scope="module")

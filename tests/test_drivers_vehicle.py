@@ -316,6 +316,14 @@ def test_stream_stops_when_the_producer_raises_and_never_sends_stale_setpoints()
                     with pytest.raises(StreamStopped, match="setpoint repeated"):
                         stream.send(AttitudeCommand(t, 0.0, 0.0, 0.0, 0.0))
                     assert stream.sent == 1
+                async with v.attitude_stream(rate_hz=20) as stream:
+                    # a stall the watchdog's timer never saw (the producer sends first when
+                    # the loop wakes): the gap is caught at the send, with the watchdog's words
+                    stream.send(AttitudeCommand(v._clock(), 0.0, 0.0, 0.0, 0.0))
+                    time.sleep(stream.limit + 0.02)
+                    with pytest.raises(StreamStopped, match="no new setpoint"):
+                        stream.send(AttitudeCommand(v._clock(), 0.0, 0.0, 0.0, 0.0))
+                    assert stream.sent == 1
     run(body())
 
 
