@@ -308,3 +308,30 @@ def test_any_and_cast_lines():
     with pytest.raises(ScriptError, match=r"FILE:3: inside a cast: block only sentences"):
         parse_script("cast:\n  MS on A\n  wait 2s\nend\n")
     assert subject_points(spec("MS on A and B"), POSES) == (POSES["A"].position, POSES["B"].position)
+
+
+# --------------------------------------------------------------------------- the live editor's wish
+
+
+def test_a_drone_off_air_is_placed_where_a_cut_from_the_programme_may_go():
+    """With D1 on air south of the line A-B, D2's single of A (no profile given: the family
+    turns round A) is placed on D1's side of the line, not across it (the 180 degree rule;
+    groundstation/editor.py), at EDIT_COST, more than any member's own distance."""
+    from groundstation.casting import EDIT_COST
+    from groundstation.editor import EditorConfig, ShotView, cut_legal
+    poses = {"A": pose(-1.0, 0.0, math.radians(35)), "B": pose(1.0, 0.0, math.pi)}
+    eyes = {n: p.position for n, p in poses.items()}
+    on_air = ShotView("D1", "MS on A screenleft and B screenright", spec("MS on A").size, ("A", "B"),
+                      (0.0, -3.0, 1.6), eyes)
+    s = spec("MS on A")
+    alone = plan_crew([Request("D2", s, FIXED, poses)], [CrewMember("D1", on_air.camera)], CREW, ARENA, PLANNER,
+                      separation=SEPARATION)["D2"]
+    assert alone.placement.position[1] > 0.3  # the sentence's own placement: north of the line
+
+    def extra(member, position):
+        view = ShotView("D2", "", member.size, ("A",), position, eyes)
+        return 0.0 if cut_legal(on_air, view, EditorConfig()).ok else EDIT_COST
+    wished = plan_crew([Request("D2", s, FIXED, poses, extra=extra)], [CrewMember("D1", on_air.camera)], CREW,
+                       ARENA, PLANNER, separation=SEPARATION)["D2"]
+    assert extra(wished.spec, wished.placement.position) == 0.0, wished.placement.position
+    assert wished.free and wished.spec != s  # another member of the family, said in the reply

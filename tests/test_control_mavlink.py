@@ -11,9 +11,9 @@ gets (``DroneLoop.pose_filter``), and errors are scored on the pose as it came. 
 airframe is the fake's, fitted to the recorded real autopilots, not the controller's
 model; the model is the one the runtime picks for the autopilot.
 
-Each controller flies one flight with every manoeuvre in turn; the ArduPilot flights of
-"lqr" and "pid" run at the same time on two fakes, then the PX4 (thrust) flights on the
-PX4 model of config/control.toml. About 100 s in all.
+Each controller flies one flight with every manoeuvre in turn on ArduPilot, and the step
+and the circle on PX4's thrust (the PX4 model of config/control.toml): the four flights at
+the same time, each on its own fake. About 60 s in all.
 """
 
 from __future__ import annotations
@@ -293,21 +293,37 @@ def sitl_config(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def ardupilot_flights(sitl_config):
-    """Both controllers' flights on two ArduPilot fakes at once: {name: scores}."""
-    fakes = {name: FakeProcess("ardupilot", sitl_config) for name in CONTROLLERS}
+def all_flights(sitl_config):
+    """Every flight at once, each on its own fake: both controllers on ArduPilot (every
+    manoeuvre), and both on PX4's thrust (the step and the circle) on the model the runtime
+    picks for PX4 (config/control.toml [px4], fitted to the recorded PX4; the
+    identification flight itself is tests/test_identify.py's). {(autopilot, name): scores}."""
+    px4 = load_control_config(None, "px4")
+    model = {"tau": px4.tau, "k": px4.k, "tau_tilt": px4.tau_tilt}
+    flights = [(a, n) for a in ("ardupilot", "px4") for n in CONTROLLERS]
+    fakes = {f: FakeProcess(f[0], sitl_config) for f in flights}
     try:
-        async def both():
-            cfgs = {name: replace(load_control_config(), controller=name) for name in CONTROLLERS}
-            results = await asyncio.gather(*(fly_everything(fakes[n].url, cfgs[n]) for n in CONTROLLERS))
-            return dict(zip(CONTROLLERS, results))
-        results = asyncio.run(asyncio.wait_for(both(), 150))
+        async def every():
+            cfgs = {("ardupilot", n): replace(load_control_config(), controller=n) for n in CONTROLLERS}
+            cfgs.update({("px4", n): replace(load_control_config(), controller=n, thrust_mode=True, hover_thrust=0.5,
+                                             **model, **(PX4_PID if n == "pid" else {}))
+                         for n in CONTROLLERS})
+            results = await asyncio.gather(*(fly_everything(fakes[f].url, cfgs[f], short=f[0] == "px4")
+                                             for f in flights))
+            return dict(zip(flights, results))
+        results = asyncio.run(asyncio.wait_for(every(), 150))
     finally:
         for f in fakes.values():
             f.close()
-    for name, r in results.items():
-        print(f"\nardupilot {name}: {r}")
-    return results
+    for (a, name), r in results.items():
+        print(f"\n{a} {name}: {r}")
+    return model, results
+
+
+@pytest.fixture(scope="module")
+def ardupilot_flights(all_flights):
+    """Both controllers' flights on ArduPilot fakes: {name: scores}."""
+    return {n: all_flights[1]["ardupilot", n] for n in CONTROLLERS}
 
 
 def check_flight(r: dict) -> None:
@@ -377,27 +393,10 @@ PX4_PID = dict(pid_pos_p=2.0, pid_vel_p=4.0, pid_vel_i=2.0, pid_vel_imax=2.0)
 
 
 @pytest.fixture(scope="module")
-def px4_flights(sitl_config):
-    """The 2 m step and the circle on thrust, both controllers at once, on the model the
-    runtime picks for PX4 (config/control.toml [px4], fitted to the recorded PX4; the
-    identification flight itself is tests/test_identify.py's)."""
-    px4 = load_control_config(None, "px4")
-    model = {"tau": px4.tau, "k": px4.k, "tau_tilt": px4.tau_tilt}
-    fakes = {name: FakeProcess("px4", sitl_config) for name in CONTROLLERS}
-    try:
-        async def both():
-            cfgs = {n: replace(load_control_config(), controller=n, thrust_mode=True, hover_thrust=0.5, **model,
-                               **(PX4_PID if n == "pid" else {}))
-                    for n in CONTROLLERS}
-            results = await asyncio.gather(*(fly_everything(fakes[n].url, cfgs[n], short=True) for n in CONTROLLERS))
-            return dict(zip(CONTROLLERS, results))
-        results = asyncio.run(asyncio.wait_for(both(), 90))
-    finally:
-        for f in fakes.values():
-            f.close()
-    for name, r in results.items():
-        print(f"px4 {name}: {r}")
-    return model, results
+def px4_flights(all_flights):
+    """The 2 m step and the circle on PX4's thrust: (model, {name: scores})."""
+    model, results = all_flights
+    return model, {n: results["px4", n] for n in CONTROLLERS}
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)

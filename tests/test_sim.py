@@ -20,10 +20,11 @@ from groundstation.flightlog import read_log
 from groundstation.sim import Simulation, run_simulation
 
 SPEED = 2.0
-#: over real sockets in real time (x2), the walking and the crossing actors; paper-1 flies the
-#: same way as the README's main job (tests/test_readme.py), and every paper scenario flies
-#: lock-step on both personalities and cameras (tests/test_closed_loop_*.py)
-SCENARIOS = ["paper-2", "paper-4"]
+#: over real sockets in real time (x2), the crossing actors (the hardest to keep framed);
+#: paper-1 flies the same way as the README's main job (tests/test_readme.py), and every
+#: paper scenario flies lock-step on both personalities and cameras, also over loopback
+#: sockets (tests/test_closed_loop_*.py)
+SCENARIOS = ["paper-4"]
 # RMS framing error bound (screen units), measured through the fixed camera as mounted (it
 # tilts with the body): paper-4's actors walk through each other's line, so "A left of B"
 # needs the camera on the far side within seconds (physical lag; the kinematic rehearsal
