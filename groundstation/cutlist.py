@@ -4,7 +4,7 @@ an OpenTimelineIO timeline (one video track, a clip per on-air interval) written
 (``otio-cmx3600-adapter``), so each drone's recording conforms in an NLE without retyping
 a timecode.
 
-Cuts come from the flight log's ``cut`` records (``{"kind": "cut", "t", "drone",
+Cuts come from the flight log's ``cut`` records (of its last run, or ``--run N``) (``{"kind": "cut", "t", "drone",
 "sentence", "reason"}``, station seconds); :func:`cuts_from_log` reads them and
 ``groundstation edit LOG --otio FILE --edl FILE`` writes both. Times are snapped to frames
 at ``rate`` (25 fps default) once, at the cuts, so the clips' durations add up exactly to
@@ -47,6 +47,17 @@ def parse_rate(text: str | float) -> float:
     if not math.isfinite(rate) or rate <= 0:
         raise CutListError(f"--rate {text!r}: must be a positive number of frames per second")
     return rate
+
+
+def runs(records: Iterable[Mapping[str, Any]]) -> list[list[Mapping[str, Any]]]:
+    """A flight log's runs: its records split at each ``header`` (a log opened again
+    appends a run; each run's station time starts again)."""
+    out: list[list[Mapping[str, Any]]] = []
+    for r in records:
+        if r.get("kind") == "header" or not out:
+            out.append([])
+        out[-1].append(r)
+    return out
 
 
 def cuts_from_log(records: Iterable[Mapping[str, Any]]) -> list[Cut]:
@@ -128,6 +139,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", default="25", metavar="FPS", help="frames per second (default 25)")
     parser.add_argument("--media", action="append", default=[], metavar="DRONE=URL",
                         help="a drone's recording (default DRONE.mp4)")
+    parser.add_argument("--run", default=None, metavar="N",
+                        help="which run of the log (a log opened again appends a run; default the last)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -156,13 +169,26 @@ def _run(args: argparse.Namespace) -> int:
             raise CutListError(f"--media {item!r}: give DRONE=URL")
         media[drone] = url
     log = read_log(args.log)
-    records = list(log.records)
+    every = runs(log.records)
+    if args.run is None:
+        n = len(every)
+    else:
+        try:
+            n = int(args.run)
+        except ValueError:
+            raise CutListError(f"--run {args.run!r}: not a run number (1..{len(every)})") from None
+        if not 1 <= n <= len(every):
+            raise CutListError(f"--run {n}: the log has {len(every)} run{'s' if len(every) != 1 else ''}")
+    records = every[n - 1] if every else []
     cuts = cuts_from_log(records)
     if not cuts:
-        raise CutListError(f"{args.log}: no cut records (the programme was never cut)")
+        raise CutListError(f"{args.log}: no cut records in run {n} of {len(every)} "
+                           "(the programme was never cut)")
     end = max(float(r.get("t", 0.0)) for r in records)
     tl = timeline(cuts, end, rate=rate, name=Path(args.log).stem, media=media)
     write(tl, args.otio, args.edl)
-    print(f"{len(clips(tl))} clips, {tl.duration().to_timecode()} at {rate:g} fps"
+    n_clips = len(clips(tl))
+    print(f"{n_clips} clip{'s' if n_clips != 1 else ''}, {tl.duration().to_timecode()} at {rate:g} fps"
+          + (f" (run {n} of {len(every)})" if len(every) > 1 else "")
           + (f" -> {args.otio}" if args.otio else "") + (f", {args.edl}" if args.edl else ""))
     return 0

@@ -85,3 +85,26 @@ def test_edit_command_from_a_flight_log(tmp_path, capsys):
     assert "no cut records" in capsys.readouterr().err
     assert main(["edit", str(tmp_path / "missing.gslog"), "--otio", str(tmp_path / "m.otio")]) == 2
     assert "cannot read the flight log" in capsys.readouterr().err
+
+
+def test_black_is_a_gap_and_a_log_of_several_runs_gives_its_last(tmp_path, capsys):
+    cuts = [Cut(1.0, "D1"), Cut(3.0, ""), Cut(4.0, "D2"), Cut(6.0, "")]  # black between, black at the end
+    tl = timeline(cuts, 9.0, rate=25.0)
+    items = list(tl.tracks[0])
+    assert [type(x).__name__ for x in items] == ["Clip", "Gap", "Clip"]  # no gap after the last shot
+    assert [x.range_in_parent().start_time.to_frames() for x in items] == [0, 50, 75]
+    assert tl.duration().to_frames() == 125
+    log = tmp_path / "two.gslog"
+    first = [{"kind": "header", "t": 0.0, "version": 1, "meta": {}}, {"kind": "cut", "t": 2.0, "drone": "D9"},
+             {"kind": "event", "t": 5.0, "drone": "D9", "level": "info", "message": "x"}]
+    second = [{"kind": "header", "t": 0.0, "version": 1, "meta": {}}] + [
+        {"kind": "cut", "t": c.t, "drone": c.drone} for c in CUTS] + [{"kind": "event", "t": END, "level": "info"}]
+    log.write_text("".join(json.dumps(x) + "\n" for x in first + second))
+    assert main(["edit", str(log), "--otio", str(tmp_path / "last.otio")]) == 0
+    assert "3 clips" in capsys.readouterr().out
+    last = otio.adapters.read_from_file(str(tmp_path / "last.otio"))  # held: its track dies with it
+    assert [c.name for c in last.tracks[0]] == ["D1", "D2", "D1"]
+    assert main(["edit", str(log), "--otio", str(tmp_path / "first.otio"), "--run", "1"]) == 0
+    assert "1 clip," in capsys.readouterr().out
+    assert main(["edit", str(log), "--otio", str(tmp_path / "x.otio"), "--run", "3"]) == 2
+    assert "--run 3: the log has 2 runs" in capsys.readouterr().err
