@@ -410,9 +410,11 @@ class DroneLoop:
         self.spec, self.transition, self.sentence, self.spec_asked = None, None, "", None
         return f"holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
 
-    def direct(self, sentence: str, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
+    async def direct(self, sentence: str, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
         """Parse and direct ``sentence``; start its transition. Raises on a bad sentence
-        (and then nothing changes: the current shot keeps flying)."""
+        (and then nothing changes: the current shot keeps flying). Among other drones the
+        crew's search runs off the event loop (:meth:`Runtime.place_crew`): the transition
+        then starts from where the drone is when it is done."""
         st = self.station
         shot = parse(sentence)
         spec = direct(shot, st.config.framing, list(st.actor_names(world)))
@@ -423,7 +425,12 @@ class DroneLoop:
         if missing:
             raise RuntimeError(f"no fresh mocap of {', '.join(missing)}")
         planned = self._planned(t, world, spec)
-        choice = st.place_crew(t, world, self, spec, planned)
+        choice = await st.place_crew(t, world, self, spec, planned)
+        if choice is not None and st.clock.now() != t:
+            t = st.clock.now()
+            world = st.world(t)
+            pose = self.drone_pose(world) or pose
+            planned = self._planned(t, world, spec)
         flown = choice.spec if choice is not None else spec
         notes = tuple(spec.warnings) + ((choice.message,) if choice is not None and choice.message else ())
         self._fly(flown, t, world, pose, planned)
@@ -870,6 +877,7 @@ class Runtime:
         self._crew_watched = -math.inf  # station s: the crew's placements last looked at
         self._crew_backoff = self.crew_config.replan_period_s  # s until the next look
         self._crew_stuck: tuple = ()  # the drones (and shots) the last look could not place better
+        self._crew_search: asyncio.Task | None = None  # watch_crew's search, off the loop
         self._cast_to = ""  # the drone an any: line went to (its reply's drone)
         self.editor_config = load_editor_config(config_dir)
         #: the programme: the drone on air, the cuts (groundstation/editor.py)
@@ -1013,7 +1021,17 @@ class Runtime:
                                       subject_points(d.spec, view.bodies)))
         return out
 
-    def place_crew(self, t: float, world: WorldState, d: DroneLoop, spec: ShotSpec, planned: WorldState) -> Any:
+    async def _plan_crew_off_loop(self, requests: list, fixed: list, world: WorldState) -> dict:
+        """:meth:`_plan_crew` in a worker thread (its search takes tens of ms: on the loop
+        it held back every drone's setpoints past the stream's watchdog), on the loop
+        itself on virtual time (lock-step: a thread would make the run depend on the
+        machine's speed)."""
+        if getattr(asyncio.get_running_loop(), "virtual_time", False):
+            return self._plan_crew(requests, fixed, world)
+        actors = self.actor_names(world)
+        return await asyncio.to_thread(self._plan_crew, requests, fixed, world, actors)
+
+    async def place_crew(self, t: float, world: WorldState, d: DroneLoop, spec: ShotSpec, planned: WorldState) -> Any:
         """Place ``d``'s new shot among the crew (groundstation/casting.py): first with every
         other drone where it is (its shot's placement, its camera); when no member of the
         family is free, together with this process's drones in its way, which may move
@@ -1024,7 +1042,7 @@ class Runtime:
         if not views and not fixed:
             return None
         mine = Request(d.name, spec, d.camera, planned.bodies, extra=self._editorial(d, world))
-        choice = self._plan_crew([mine], fixed + [m for _, m in views.values()], world)[d.name]
+        choice = (await self._plan_crew_off_loop([mine], fixed + [m for _, m in views.values()], world))[d.name]
         self._crew_watched = t
         c = choice.conflicts
         # the drone on air is never moved to make room: the programme would show it
@@ -1033,19 +1051,25 @@ class Runtime:
         if choice.free or not involved:
             return choice
         requests = [mine] + [views[n][0] for n in involved]
-        choices = self._plan_crew(requests, fixed + [m for n, (_, m) in views.items() if n not in involved], world)
+        choices = await self._plan_crew_off_loop(
+            requests, fixed + [m for n, (_, m) in views.items() if n not in involved], world)
+        if self.clock.now() != t:
+            t = self.clock.now()
+            world = self.world(t)
         for r in requests[1:]:
             other, c = self.drone_loops[r.name], choices[r.name]
-            if c.spec != other.spec:
+            if c.spec != other.spec and other.spec_asked is r.spec:  # still the shot it was planned for
                 other.refly(t, world, c.spec, f"making room for {d.name}", c.message, c.free)
         return choices[d.name]
 
-    def _plan_crew(self, requests: list, fixed: list, world: WorldState) -> dict:
+    def _plan_crew(self, requests: list, fixed: list, world: WorldState, actors: Sequence[str] | None = None) -> dict:
+        """The crew planner (pure; ``actors`` given when called off the loop)."""
         # the search's cost grows with the drones placed together: fewer members each then
-        # (24 for one or two drones, 6 for eight or more), so a crowd costs a tick ~tens of ms
+        # (24 for one or two drones, 6 for eight or more)
         limit = max(6, 48 // max(2, len(requests)))
         return plan_crew(requests, fixed, self.crew_config, self.config.arena, self.planner_config,
-                         separation=self.navigator_config.min_separation, actors=self.actor_names(world),
+                         separation=self.navigator_config.min_separation,
+                         actors=self.actor_names(world) if actors is None else actors,
                          limit=limit, budget=max(100, 800 // len(requests)))
 
     def watch_crew(self, t: float, world: WorldState) -> None:
@@ -1088,16 +1112,38 @@ class Runtime:
             # again less and less often (up to 8 periods), the search costs a tick
             self._crew_backoff = min(8.0 * period, 2.0 * self._crew_backoff)
         requests = [views[n][0] for n in bad]
-        choices = self._plan_crew(requests, fixed + [m for n, (_, m) in views.items() if n not in bad], world)
+        others = fixed + [m for n, (_, m) in views.items() if n not in bad]
+        if getattr(asyncio.get_running_loop(), "virtual_time", False):
+            self._replace_crew(t, world, requests, self._plan_crew(requests, others, world), illegal, shots, why)
+        elif self._crew_search is None or self._crew_search.done():
+            # the search runs off the loop (tens of ms); its result is applied when it comes
+            self._crew_search = asyncio.get_running_loop().create_task(
+                self._search_crew(requests, others, world, illegal, shots, why))
+
+    async def _search_crew(self, requests: list, others: list, world: WorldState, illegal: int, shots: tuple,
+                           why: dict) -> None:
+        try:
+            choices = await self._plan_crew_off_loop(requests, others, world)
+        except CastingError as exc:
+            self.event(None, "warning", f"crew re-planning failed: {exc}")
+            return
+        t = self.clock.now()
+        self._replace_crew(t, self.world(t), requests, choices, illegal, shots, why)
+
+    def _replace_crew(self, t: float, world: WorldState, requests: list, choices: dict, illegal: int, shots: tuple,
+                      why: dict) -> None:
+        """Move the drones :meth:`watch_crew` placed again, if that leaves fewer in each
+        other's way (or on shots the programme could not cut to) than before, and only those
+        still flying the shot they were placed for."""
         after = sum((not c.free) + (r.extra is not None and r.extra(c.spec, c.placement.position) > 0.0)
                     for r, c in ((r, choices[r.name]) for r in requests))
         if after >= illegal:
             self._crew_stuck = shots
             return
-        self._crew_backoff, self._crew_stuck = period, ()
+        self._crew_backoff, self._crew_stuck = self.crew_config.replan_period_s, ()
         for r in requests:
             d, c = self.drone_loops[r.name], choices[r.name]
-            if c.spec != d.spec:
+            if c.spec != d.spec and d.spec_asked is r.spec and d.in_command():
                 d.refly(t, world, c.spec, why[r.name], c.message, c.free)
 
     # -- the programme (live editing, groundstation/editor.py) -----------------------
@@ -1273,12 +1319,12 @@ class Runtime:
         t = self.clock.now()
         world = self.world(t)
         if isinstance(cmd, Cast):
-            return self._cast(cmd, t, world)
+            return await self._cast(cmd, t, world)
         if isinstance(cmd, Psl):
             d = self.drone_loops[cmd.drone]
             if d.phase != "flying":
                 raise RuntimeError("not flying: take off first")
-            return d.direct(cmd.sentence, t, world)
+            return await d.direct(cmd.sentence, t, world)
         assert isinstance(cmd, Control)
         name, args = cmd.name, cmd.args
         if name == "drone":
@@ -1355,7 +1401,7 @@ class Runtime:
             return "motors stopped", ()
         raise RuntimeError(f"{name}: not a runtime command")
 
-    def _cast(self, cmd: Any, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
+    async def _cast(self, cmd: Any, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
         """``any:`` / ``cast:``: each sentence to a free drone of this process (flying, no
         shot), least total travel to the shots' placements, a path across another
         camera's line of sight costing more (groundstation/casting.py :func:`assign`);
@@ -1381,7 +1427,7 @@ class Runtime:
                        world.bodies, shooting, self.crew_config)
         parts, notes = [], []
         for sentence, name in zip(cmd.sentences, names):
-            _, warnings = self.drone_loops[name].direct(sentence, t, world)
+            _, warnings = await self.drone_loops[name].direct(sentence, t, world)
             parts.append(f"{name}: {sentence}")
             notes += [f"{name}: {w}" for w in warnings]
             self.event(name, "info", f"{cmd.word}: {sentence!r} given to {name}")
@@ -1725,6 +1771,8 @@ class Runtime:
                 except Exception as exc:  # noqa: BLE001
                     self.event(d.name, "error", f"land at stop failed: {exc}")
             await d.close_stream()
+        if self._crew_search is not None:
+            self._crew_search.cancel()
         for task in self.tasks:
             task.cancel()
         await asyncio.gather(*self.tasks, return_exceptions=True)
