@@ -26,6 +26,7 @@ from groundstation.types import Pose
 from groundstation.ui.view import (
     CREW_COLUMNS,
     CREW_SHOT_CHARS,
+    PROGRAMME_SHOT_CHARS,
     CommandHistory,
     FramePump,
     UiError,
@@ -37,6 +38,7 @@ from groundstation.ui.view import (
     frustum_world,
     is_loopback,
     preview_camera,
+    programme_view,
     project_actors,
     resample_path,
     rotation_from_euler_zxy,
@@ -72,6 +74,8 @@ class FakeStation:
                              "target": {}}
         self.latest: dict[str, Telemetry] = {}
         self.executed: list[str] = []
+        # live editing (issue 17) as the runtime's scene has it: cut to, auto on|off
+        self.programme = {"on_air": None, "since": 0.0, "auto": False, "cuts": []}
         self._tick_all()
 
     # Station protocol
@@ -101,7 +105,8 @@ class FakeStation:
                      actor_headings={n: p.heading for n, p in self.actor_poses.items()},
                      actor_radius=self.cfg.arena.actor_radius,
                      cameras=tuple(self.view(d) for d in self.drones),
-                     paths={d: s["path"] for d, s in self.state.items() if s["path"] and d not in self._late})
+                     paths={d: s["path"] for d, s in self.state.items() if s["path"] and d not in self._late},
+                     programme={**self.programme, "cuts": list(self.programme["cuts"][-50:])})
 
     async def execute(self, line, drone=None):
         self.executed.append(line)
@@ -115,6 +120,11 @@ class FakeStation:
         d = drone or self._selected
         if d not in self.state or d in self._late:
             return Reply(False, f"unknown drone {d!r} (known: {', '.join(self._drones)})", line=line)
+        if text.startswith("cut to ") and text[7:].strip() in self.drones:
+            return self._cut(text[7:].strip(), d, line)
+        if text in ("auto on", "auto off"):
+            self.programme["auto"] = text == "auto on"
+            return Reply(True, text, d, line)
         s = self.state[d]
         word, _, rest = text.partition(" ")
         if word == "arm":
@@ -164,6 +174,21 @@ class FakeStation:
                  path=(tuple(s["p"]), tuple(pl.position)))
         return Reply(True, f"{spec.size.value} on {', '.join(x.name for x in spec.subjects)}",
                      d, line, spec.warnings + pl.warnings)
+
+    def _cut(self, name: str, d: str, line: str) -> Reply:
+        """``cut to NAME``: the runtime's editor reduced to its settled rule (a shot still
+        on its way is refused, the reply naming the rule)."""
+        s = self.state[name]
+        if s["spec"] is None:
+            return Reply(False, f"{name} shoots nothing (give it a shot first)", d, line)
+        dist = math.dist(s["goal"], s["p"])
+        if dist > 0.05:
+            return Reply(False, f"settled rule: {name} is still on its way to its shot "
+                         f"({100 * max(0.0, 1.0 - dist / 3.0):.0f}% of the transition)", d, line)
+        self.programme.update(on_air=name, since=self.t)
+        self.programme["cuts"].append({"t": self.t, "drone": name, "sentence": s["spec"].text,
+                                       "reason": "the director"})
+        return Reply(True, f"on air: {s['spec'].text}", name, line)
 
     # the plant
     def step(self, dt: float) -> None:
@@ -395,8 +420,61 @@ def test_a_crew_row_flags_what_needs_the_operator_and_a_drone_not_heard_yet():
     assert warn == {"safety", "links", "framing"}
     assert cell["links"] == "LOST / ok" and cell["framing"] == "OUT 0.610" and cell["battery"] == "-"
     assert cell["progress"] == "100 %" and d1["battery"] is None
-    assert d2 == {**d2, "drone": "D2", "selected": True, "heard": False} and d2["cells"][1] == "no telemetry"
+    assert d2 == {**d2, "drone": "D2", "selected": True, "heard": False, "on_air": False}
+    assert d2["cells"][1] == "no telemetry"
     assert shorten("MS  on A\n34left") == "MS on A 34left" and shorten("abcdef", 4) == "abc…"
+
+
+# --- live editing: the programme monitor (issue 17) -----------------------------------------
+
+
+def test_the_programme_shows_the_drone_on_air_not_the_selected_one():
+    """Nothing on air, then a refused cut (D2 on its way: the settled rule), then D2 on air
+    while D1 stays selected: the programme's camera is D2's, the preview's D1's; the label,
+    the crew's on-air mark and the automatic editor's state follow the station's programme."""
+    st_ = FakeStation(n_drones=2)
+    pump = FramePump(st_)
+    f = pump.next_frame()
+    assert f["programme"] == {"on_air": None, "auto": False, "for_s": None, "shot": "",
+                              "label": "PROGRAMME: nothing on air", "camera": None}
+    assert [r["on_air"] for r in f["crew"]] == [False, False]
+    assert asyncio.run(st_.execute("cut to D1")).message == "D1 shoots nothing (give it a shot first)"
+    asyncio.run(st_.execute("D2: MS on B"))
+    refused = asyncio.run(st_.execute("cut to D2"))
+    assert not refused.ok and refused.message.startswith("settled rule: D2 is still on its way")
+    for _ in range(300):
+        st_.step(0.02)
+    r = asyncio.run(st_.execute("cut to D2"))
+    assert r.ok and r.drone == "D2" and st_.selected == "D1"
+    for _ in range(21):
+        st_.step(0.02)
+    f = pump.next_frame()
+    p = f["programme"]
+    assert p["on_air"] == "D2" and p["for_s"] == pytest.approx(0.42) and p["shot"] == "MS on B"
+    assert p["label"] == "PROGRAMME: D2 'MS on B' 0.4 s" and not p["auto"]
+    assert p["camera"] == preview_camera(st_.view("D2")) and f["preview"] == preview_camera(st_.view("D1"))
+    assert [row["on_air"] for row in f["crew"]] == [False, True]
+    assert asyncio.run(st_.execute("auto on")).ok
+    st_.step(0.02)
+    assert pump.next_frame()["programme"]["auto"] is True
+
+
+def test_the_programme_label_black_a_shot_not_heard_and_a_long_one():
+    view = _view()
+    cut = lambda d, s: {"t": 1.0, "drone": d, "sentence": s, "reason": "the director"}  # noqa: E731
+    black = programme_view({"on_air": None, "since": 5.0, "auto": True, "cuts": [cut("D1", "MS on A"), cut("", "")]},
+                           9.0, {"D1": view}, {})
+    assert black["label"] == "PROGRAMME: black" and black["camera"] is None and black["auto"] is True
+    long = "MS on B screenright and A screenleft"
+    p = programme_view({"on_air": "D1", "since": 5.0, "cuts": [cut("D1", long)]}, 9.25, {"D1": view}, {"D1": None})
+    assert p["shot"] == long and p["for_s"] == pytest.approx(4.25) and p["camera"] == preview_camera(view)
+    shown = p["label"].split("'")[1]
+    assert len(shown) == PROGRAMME_SHOT_CHARS and shown.endswith("…") and p["label"].endswith("' 4.2 s")
+    # the shot it flies now beats the sentence it was cut on; a camera not in the scene: no picture
+    tel = Telemetry(t=9.0, drone="D1", shot="CU on A")
+    p = programme_view({"on_air": "D1", "since": 9.0, "cuts": [cut("D1", "MS on A")]}, 9.0, {}, {"D1": tel})
+    assert p["label"] == "PROGRAMME: D1 'CU on A' 0.0 s" and p["camera"] is None
+    assert programme_view({"on_air": "D1", "since": 9.0}, 9.0, {}, {})["label"] == "PROGRAMME: D1 (no shot) 0.0 s"
 
 
 class _Bus:

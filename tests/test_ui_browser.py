@@ -93,8 +93,8 @@ def open_page(browser, url: str):
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(url)
     page.wait_for_function("window.gs && gs.state.applied > 2", timeout=30000)
-    # three.js objects are created asynchronously: wait for every drone and actor of both views
-    page.wait_for_function("""() => ['preview', 'overview'].every((w) => { const c = getElement(gs.ids[w]);
+    # three.js objects are created asynchronously: wait for every drone and actor of every view
+    page.wait_for_function("""() => Object.keys(gs.ids.objects).every((w) => { const c = getElement(gs.ids[w]);
         const o = gs.ids.objects[w]; return [...Object.values(o.drone), ...Object.values(o.actor)].every(
           (id) => { const x = c.objects.get(id); return x && x.mesh && !x.ready_promise; }); })""", timeout=30000)
     try:
@@ -327,6 +327,7 @@ def test_the_crew_table_shows_every_drone_and_a_click_selects_one(browser):
 
         assert say(page, "enter")["ok"]  # D3 is heard now
         page.wait_for_function("document.querySelectorAll('[data-gs=\"crew\"] tbody tr').length === 3", timeout=5000)
+        assert page.locator('[data-gs="cut-D3"]').count() == 1  # and it can be cut to
         s = wait_for(page, lambda s: len(frusta(page)) == 3 and "D3" in s["frame"]["cameras"], 10, "D3 drawn")
         for d, (pos, visible) in frusta(page).items():  # a frustum per drone, at its camera
             assert visible and pos == pytest.approx(s["frame"]["cameras"][d]["position"], abs=0.05), d
@@ -339,6 +340,64 @@ def test_the_crew_table_shows_every_drone_and_a_click_selects_one(browser):
         assert [r["selected"] for r in crew_rows(page)] == [False, False, True]
         page.screenshot(path=str(ARTIFACTS / "ui_crew.png"))
         assert errors == [] and s["errors"] == []
+
+
+def programme(page) -> dict:
+    """The programme monitor as the page shows it: label, tally, the cut buttons lit, the
+    automatic editor's switch, the crew rows marked on air, and where its three.js camera is."""
+    return page.evaluate("""() => ({
+        label: document.querySelector('[data-gs="programme-label"]').textContent,
+        tally: document.querySelector('[data-gs="programme-picture"]').classList.contains('gs-on-air'),
+        lit: [...document.querySelectorAll('[data-gs="cuts"] button.gs-on-air')].map((b) => b.dataset.cut),
+        auto: document.querySelector('[data-gs="auto"]').textContent.trim(),
+        air: [...document.querySelectorAll('[data-gs="crew"] tr.gs-crew-on-air')].map((tr) => tr.dataset.drone),
+        camera: gs.state.programmeCamera, frame: gs.state.frame})""")
+
+
+def test_the_programme_monitor_cut_buttons_and_the_automatic_editor(browser):
+    """Two drones, D1 selected: a cut button's click is the line ``cut to D2`` (refused while
+    D2 is on its way, the rule shown where replies are), then D2 on air: the label, the tally,
+    the lit button and the crew's mark follow, and the programme renders D2's camera while
+    the preview stays on D1's. The auto switch sends ``auto on``."""
+    port = free_port()
+    with served([sys.executable, "tests/test_ui.py", "serve", "--port", str(port), "--drones", "2"],
+                port, "ui_programme.log"), open_page(browser, f"http://127.0.0.1:{port}/") as (page, errors):
+        p = programme(page)
+        assert p["label"] == "PROGRAMME: nothing on air" and not p["tally"] and p["lit"] == []
+        assert p["camera"] is None and p["auto"] == "auto off" and p["air"] == []
+        assert say(page, "D2: MS on B")["ok"]
+
+        def cut(drone: str) -> dict:
+            before = page.evaluate("gs.state.lastReplyAt || 0")
+            page.click(f'[data-gs="cut-{drone}"]')
+            page.wait_for_function("(b) => (gs.state.lastReplyAt || 0) > b", arg=before, timeout=10000)
+            return page.evaluate("gs.state.lastReply")
+
+        r = cut("D2")  # at once: D2 is still flying to its shot
+        assert not r["ok"] and r["line"] == "cut to D2" and api_state(port)["last_reply"]["line"] == "cut to D2"
+        assert r["message"].startswith("settled rule: D2 is still on its way")
+        assert page.locator('[data-gs="last-message"]').inner_text() == r["shown"]
+        wait_for(page, lambda s: s["frame"]["crew"][1]["shot_progress"] > 0.99, 20, "D2 settled on its shot")
+        r = cut("D2")
+        assert r["ok"] and r["shown"] == "D2: on air: MS on B", r
+        assert page.locator('[data-gs="last-message"]').inner_text() == r["shown"]
+        page.wait_for_function("gs.state.frame.programme.on_air === 'D2' && gs.state.programmeCamera", timeout=5000)
+        time.sleep(0.3)
+        p = programme(page)
+        assert p["label"].startswith("PROGRAMME: D2 'MS on B' ") and p["label"].endswith(" s")
+        assert p["tally"] and p["lit"] == ["D2"] and p["air"] == ["D2"]
+        cams = p["frame"]["cameras"]
+        assert p["camera"]["position"] == pytest.approx(cams["D2"]["position"], abs=0.05)
+        assert state(page)["camera"]["position"] == pytest.approx(cams["D1"]["position"], abs=0.05)
+        assert p["frame"]["selected"] == "D1"
+
+        page.click('[data-gs="auto"]')
+        page.wait_for_function("gs.state.lastReply.line === 'auto on'", timeout=10000)
+        assert api_state(port)["last_reply"]["line"] == "auto on"
+        page.wait_for_function("""document.querySelector('[data-gs="auto"]').textContent.trim() === 'auto on'""",
+                               timeout=5000)
+        page.screenshot(path=str(ARTIFACTS / "ui_programme.png"))
+        assert errors == [] and state(page)["errors"] == []
 
 
 def test_a_token_guards_the_page_and_its_websocket(browser):

@@ -1,8 +1,10 @@
 """The five-panel web interface (paper, section 6), served inside the caller's event loop.
 
 NiceGUI lays the page out and runs its event handlers on the runtime's own asyncio loop
-(uvicorn's ``Server.serve``), its ``ui.scene`` is three.js for the preview and the scene
-panels; ``page.js`` applies one coalesced frame per display tick. Every button and the
+(uvicorn's ``Server.serve``), its ``ui.scene`` is three.js for the two rendered camera
+views (the preview: the selected drone's camera; the programme monitor: the camera of the
+drone on air) and the scene panel; ``page.js`` applies one coalesced frame per display
+tick. Every button (the cut buttons and the automatic editor's toggle too) and the
 interpreter send a command line through ``station.execute``: the page has no logic of its
 own beyond drawing.
 """
@@ -24,7 +26,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 from urllib.parse import parse_qs
 
-from groundstation.telemetry import Reply, Station
+from groundstation.telemetry import CameraView, Reply, Station
 from groundstation.ui.view import (
     CONTROL_LINES,
     CREW_COLUMNS,
@@ -35,6 +37,7 @@ from groundstation.ui.view import (
     complete,
     frustum_local,
     is_loopback,
+    preview_camera,
 )
 
 log = logging.getLogger("groundstation.ui")
@@ -43,7 +46,9 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 DEFAULT_RATE_HZ = 15.0
 PREVIEW_WIDTH = 640  # px
+PROGRAMME_WIDTH = 384  # px: beside the preview, in the right column with the cut buttons
 SCENE_WIDTH = 520  # px
+SCENE_HEIGHT = 280  # px
 PLOT_WIDTH = 220  # px, the monitor's rolling plots
 TOKEN_COOKIE = "gs_ui_token"
 _served = False
@@ -144,6 +149,10 @@ def _default_cameras() -> list[str]:
         return []
 
 
+def _auto_text(on: bool) -> str:
+    return f"auto {'on' if on else 'off'}"
+
+
 def _build_page(station: Station, *, rate_hz: float, video_url: str | None, cameras: Sequence[str],
                 shared: dict[str, Any]) -> None:
     from nicegui import events, ui
@@ -156,14 +165,22 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                    overflow: hidden; text-overflow: ellipsis; }
       .gs-plot { display: block; border: 1px solid #ddd; background: white; }
       .gs-crew { border-collapse: collapse; width: 100%; }
-      .gs-crew th { font-size: 0.7rem; font-weight: 500; color: #666; text-align: left; padding: 0 4px;
+      .gs-crew th { font-size: 0.7rem; font-weight: 500; color: #666; text-align: left; padding: 0 3px;
                     border-bottom: 1px solid #ddd; white-space: nowrap; }
-      .gs-crew td { font-size: 0.74rem; line-height: 1.05rem; padding: 0 4px; white-space: nowrap; max-width: 140px;
+      .gs-crew td { font-size: 0.74rem; line-height: 1.05rem; padding: 0 3px; white-space: nowrap; max-width: 140px;
                     overflow: hidden; text-overflow: ellipsis; }
       .gs-crew tbody tr { cursor: pointer; }
       .gs-crew tbody tr:hover { background: #eceff1; }
       .gs-crew tbody tr.gs-crew-selected { background: #ffe0b2; font-weight: 600; }
       .gs-crew td.gs-warn { color: #c62828; font-weight: 600; }
+      .gs-crew tbody tr.gs-crew-on-air td[data-col="drone"] { color: white; background: #d50000; font-weight: 700; }
+      .gs-picture { border: 3px solid #607d8b; background: black; line-height: 0; }
+      .gs-picture.gs-on-air { border-color: #d50000; }
+      .gs-cuts { display: flex; flex-wrap: wrap; gap: 4px; }
+      .gs-cut { min-width: 44px; padding: 3px 8px; font-size: 0.8rem; font-weight: 600; border-radius: 4px;
+                border: 1px solid #90a4ae; background: #eceff1; color: #263238; cursor: pointer; }
+      .gs-cut:hover { background: #cfd8dc; }
+      .gs-cut.gs-on-air { background: #d50000; border-color: #b71c1c; color: white; }
     """)
     pump = FramePump(station)
     history = CommandHistory()
@@ -171,18 +188,21 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
     actors = list(station.actors)
     scene0 = station.scene()
     arena = scene0.arena
+    # the automatic editor as the last frame has it; "asking" while an auto line is answered
+    # (the switch is not set back to the old state meanwhile)
+    programme_state = {"auto": bool(scene0.programme.get("auto")), "asking": False}
     views = {v.drone: v for v in scene0.cameras}
     sel_view = views.get(station.selected)
     aspect = sel_view.aspect if sel_view else 16 / 9
-    vfov = math.degrees(2 * math.atan(math.tan(0.5 * sel_view.hfov) / aspect)) if sel_view else 50.0
-    ids: dict[str, Any] = {"objects": {"preview": {}, "overview": {}}}
+    ids: dict[str, Any] = {"objects": {"preview": {}, "programme": {}, "overview": {}},
+                           "crew_columns": [key for key, _ in CREW_COLUMNS]}
 
     def add_world(sc, which: str) -> None:
         objs = ids["objects"][which]
         objs.update({"drone": {}, "actor": {}, "frustum": {}, "path": {}, "setpoint": {}})
         sx, sy, sz = arena
         sc.box(sx, sy, sz, wireframe=True).move(0, 0, sz / 2).material("#546e7a")
-        if which == "preview":  # a floor and walls the camera can see
+        if which != "overview":  # a camera view: a floor and walls the camera can see
             sc.box(sx, sy, 0.02).move(0, 0, -0.011).material("#c8d6c0")
         for ob in scene0.obstacles:
             (cx, cy, cz), (ox, oy, oz) = ob.get("center", (0, 0, 0)), ob.get("size", (0.5, 0.5, 0.5))
@@ -221,9 +241,24 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
             objs["path"][d] = sc.point_cloud([[0, 0, -100]], point_size=0.05).material("#00897b").id
             objs["setpoint"][d] = sc.sphere(0.06).material("#00897b", 0.8).id
 
+    def camera_view(which: str, width: int, view: CameraView | None) -> Any:
+        """A rendered camera view (the preview, the programme): the world in a three.js scene
+        whose camera page.js puts where a drone's camera is, with that camera's lens; sized
+        for ``view``'s lens until the first frame (page.js follows the lens' aspect)."""
+        cam = preview_camera(view) if view is not None else {"vfov_deg": 50.0, "aspect": 16 / 9}
+        height = round(width / cam["aspect"])
+        sc = ui.scene(width=width, height=height, grid=False,
+                      camera=ui.scene.perspective_camera(fov=cam["vfov_deg"], near=0.05, far=200),
+                      background_color="#b3cde0", fps=20).style(
+            f"width:{width}px;height:{height}px;pointer-events:none")
+        with sc:
+            add_world(sc, which)
+        return sc
+
     def adopt(names: Sequence[str]) -> None:
         """Drones the station names after the page was built (``remote --ui`` hears another
-        station's later): their objects in both views and a place in the drone selector."""
+        station's later): their objects in every view and a place in the drone selector (their
+        crew row and cut button are page.js's, from the frame)."""
         new = [d for d in names if d not in drones]
         if not new:
             return
@@ -231,10 +266,9 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         now = {v.drone: v for v in (scene.cameras if scene is not None else ())}
         for d in new:
             drones.append(d)
-            with preview:
-                add_drone(preview, "preview", d, now.get(d))
-            with overview:
-                add_drone(overview, "overview", d, now.get(d))
+            for which, sc in (("preview", preview), ("programme", programme), ("overview", overview)):
+                with sc:
+                    add_drone(sc, which, d, now.get(d))
         drone_sel.set_options(list(names) + [d for d in drones if d not in names], value=drone_sel.value)
         ui.run_javascript(f"gs.init({json.dumps(ids)})")
 
@@ -271,12 +305,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                     source = ui.label("live video" if video_url else "rendered from mocap poses").classes(
                         "text-xs text-grey-8").props('data-gs="preview-source"')
                 with ui.element("div").style(f"position:relative;width:{PREVIEW_WIDTH}px"):
-                    preview = ui.scene(width=PREVIEW_WIDTH, height=round(PREVIEW_WIDTH / aspect), grid=False,
-                                       camera=ui.scene.perspective_camera(fov=vfov, near=0.05, far=200),
-                                       background_color="#b3cde0", fps=20).style(
-                        f"width:{PREVIEW_WIDTH}px;height:{round(PREVIEW_WIDTH / aspect)}px;pointer-events:none")
-                    with preview:
-                        add_world(preview, "preview")
+                    preview = camera_view("preview", PREVIEW_WIDTH, sel_view)
                     if video_url:
                         ui.html(f'<img src="{video_url}" style="position:absolute;inset:0;width:100%;height:100%;object-fit:cover">')
                     ui.html(f'<canvas id="gs-overlay" width="{PREVIEW_WIDTH}" height="{round(PREVIEW_WIDTH / aspect)}" '
@@ -332,11 +361,31 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                         .props('data-gs="btn-kill"')
 
         with ui.column().classes("gap-2"):
+            # the programme monitor (issue 17), beside the preview: what the drone on air's camera
+            # sees (a red tally while one is), the cut buttons (page.js draws one per crew row:
+            # drones heard late get theirs) and the automatic editor's toggle
+            with ui.column().classes("gs-panel gap-1").style(f"width:{SCENE_WIDTH + 14}px") \
+                    .props('data-gs="programme-panel"'):
+                with ui.row().classes("items-center no-wrap gap-3"):
+                    ui.label("Programme").classes("gs-title")
+                    ui.html("<span id='gs-programme-label' data-gs='programme-label' class='text-xs font-bold'>"
+                            "</span>", sanitize=False)
+                with ui.row().classes("no-wrap gap-2 items-start"):
+                    with ui.element("div").classes("gs-picture").props('data-gs="programme-picture"'):
+                        on_air0 = scene0.programme.get("on_air")
+                        programme = camera_view("programme", PROGRAMME_WIDTH, views.get(on_air0) or sel_view)
+                    with ui.column().classes("gap-1"):
+                        auto_sw = ui.switch(_auto_text(programme_state["auto"]), value=programme_state["auto"]) \
+                            .props('dense color=red data-gs="auto"').classes("text-xs")
+                        ui.label("cut to").classes("text-xs text-grey-8")
+                        cuts = ui.html("<div id='gs-cuts' class='gs-cuts'></div>", sanitize=False) \
+                            .props('data-gs="cuts"')
             with ui.column().classes("gs-panel gap-1"):
                 ui.label("Scene").classes("gs-title")
-                overview = ui.scene(width=SCENE_WIDTH, height=330, grid=(20, 20),
+                overview = ui.scene(width=SCENE_WIDTH, height=SCENE_HEIGHT, grid=(20, 20),
                                     camera=ui.scene.perspective_camera(fov=50, near=0.05, far=200),
-                                    background_color="#f4f4f4", fps=20).style(f"width:{SCENE_WIDTH}px;height:330px")
+                                    background_color="#f4f4f4", fps=20) \
+                    .style(f"width:{SCENE_WIDTH}px;height:{SCENE_HEIGHT}px")
                 with overview:
                     add_world(overview, "overview")
                 overview.move_camera(0.0, -0.95 * max(arena[0], arena[1]) - 1, 0.75 * max(arena[0], arena[1]),
@@ -383,7 +432,25 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
         if name and name in drones and name != station.selected:
             await send(f"drone {name}")
 
+    async def on_cut(e) -> None:
+        # a cut button: the line an operator would type
+        name = e.args if isinstance(e.args, str) else None
+        if name and name in drones:
+            await send(f"cut to {name}")
+
+    async def on_auto(e) -> None:
+        if bool(e.value) == programme_state["auto"]:
+            return  # the tick set the switch to the station's state
+        programme_state["asking"] = True
+        try:
+            await send(f"auto {'on' if e.value else 'off'}")
+        finally:
+            programme_state["asking"] = False
+
     drone_sel.on_value_change(on_drone)
+    cuts.on("click", on_cut,
+            js_handler="(e) => { const b = e.target.closest('button[data-cut]'); if (b) emit(b.dataset.cut) }")
+    auto_sw.on_value_change(on_auto)
     crew.on("click", on_crew,
             js_handler="(e) => { const tr = e.target.closest('tr[data-drone]'); if (tr) emit(tr.dataset.drone) }")
     cam_sel.on_value_change(on_camera)
@@ -419,6 +486,7 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
     line_in.on("keydown.down.prevent", lambda: line_in.set_value(history.forward()))
 
     ids["preview"] = preview.id
+    ids["programme"] = programme.id
     ids["overview"] = overview.id
     ui.run_javascript(f"gs.init({json.dumps(ids)})")
     if shared.get("last_reply"):  # a page (re)built after a reply: it shows that reply too
@@ -440,6 +508,10 @@ def _build_page(station: Station, *, rate_hz: float, video_url: str | None, came
                 cam_sel.set_value(current["camera"])
         if drone_sel.value != frame["selected"] and frame["selected"] in drones:
             drone_sel.set_value(frame["selected"])
+        if not programme_state["asking"]:
+            programme_state["auto"] = frame["programme"]["auto"]
+            auto_sw.text = _auto_text(programme_state["auto"])
+            auto_sw.set_value(programme_state["auto"])
         ui.run_javascript("gs.apply(" + json.dumps(frame, separators=(",", ":"), allow_nan=False) + ")")
 
     ui.timer(1.0 / rate_hz, tick)

@@ -1,7 +1,9 @@
 // The browser half of the ground station's web interface (groundstation/ui/app.py).
 // The server sends one frame per display tick (gs.apply); this file moves the three.js
-// objects NiceGUI created, points the preview camera, draws the overlay, the monitor's crew
-// table and rolling plots, and keeps window.gs.state: what the page last applied (read by tests).
+// objects NiceGUI created, points the cameras of the two rendered camera views (the preview
+// and the programme monitor), draws the overlay, the programme's label, tally and cut
+// buttons, the monitor's crew table and rolling plots, and keeps window.gs.state: what the
+// page last applied (read by tests).
 window.gs = window.gs || {};
 (function (gs) {
   gs.ids = null;
@@ -12,7 +14,8 @@ window.gs = window.gs || {};
     projected: {},      // actor -> [x, y] screen units, from the preview's own three.js camera
     lastReply: null,    // the interpreter's last reply {ok, message, warnings, line, at}
     lastReplyAt: 0,     // its r.at: ms since the epoch (Date.now), the same on a rebuilt page
-    previewCamera: null,
+    previewCamera: null,   // the preview's three.js camera as pointed (null: no camera to render)
+    programmeCamera: null, // the programme monitor's (null while nothing is on air)
     errors: [],
   };
   const PLOT_SPAN = 30.0; // s of history in the rolling plots
@@ -41,14 +44,24 @@ window.gs = window.gs || {};
     m.rotation.set(d.roll || 0, -(d.pitch || 0), d.yaw || 0, "ZYX");
   }
 
-  function lockPreview(c) {
+  // The rendered camera views: which drone's camera each shows (its own airframe is hidden:
+  // not in its image), the camera to render from (view.py preview_camera) and its overlay.
+  const CAMERA_VIEWS = {
+    preview: (f) => ({ drone: f.selected, camera: f.preview, overlay: "gs-overlay" }),
+    programme: (f) => ({ drone: f.programme.on_air, camera: f.programme.camera, overlay: null }),
+  };
+  const VIEWS = [...Object.keys(CAMERA_VIEWS), "overview"];
+
+  function lockCamera(c) {
     if (c.gsLocked || !c.controls) return;
     c.controls.enabled = false;
     c.controls.update = function () {};
     c.gsLocked = true;
   }
 
-  function pointPreview(c, p) {
+  // Point a camera view's three.js camera as ``p`` says (view.py preview_camera), its
+  // height following the lens' aspect; returns what the camera now is.
+  function pointCamera(c, p, overlay) {
     const cam = c.camera;
     if (Math.abs(cam.fov - p.vfov_deg) > 1e-9) {
       cam.fov = p.vfov_deg;
@@ -58,7 +71,7 @@ window.gs = window.gs || {};
     if (Math.abs(c.$el.clientHeight - h) > 1) {
       c.$el.style.height = h + "px";
       c.resize();
-      const ov = document.getElementById("gs-overlay");
+      const ov = overlay && document.getElementById(overlay);
       if (ov) ov.height = h;
     }
     if (c.camera_tween) c.camera_tween.stop();
@@ -67,10 +80,23 @@ window.gs = window.gs || {};
     cam.lookAt(p.look_at[0], p.look_at[1], p.look_at[2]);
     cam.updateProjectionMatrix();
     cam.updateMatrixWorld(true);
-    gs.state.previewCamera = {
+    return {
       position: cam.position.toArray(), fov: cam.fov, aspect: cam.aspect,
       width: c.$el.clientWidth, height: c.$el.clientHeight,
     };
+  }
+
+  function updateCameraViews(frame) {
+    for (const [which, of] of Object.entries(CAMERA_VIEWS)) {
+      const v = of(frame);
+      for (const d of Object.keys(frame.drones)) {
+        const m = mesh(which, "drone", d);
+        if (m) m.visible = d !== v.drone;
+      }
+      const c = comp(which);
+      if (c && c.camera && v.camera) lockCamera(c);
+      gs.state[which + "Camera"] = c && c.camera && v.camera ? pointCamera(c, v.camera, v.overlay) : null;
+    }
   }
 
   function projectActors(c, actors) {
@@ -167,6 +193,42 @@ window.gs = window.gs || {};
     for (const k of Object.keys(series)) drawPlot(k, m.t);
   }
 
+  // The programme monitor: its label and tally (view.py programme_view), black while nothing
+  // is on air, and a cut button per crew row (the one on air lit), in the crew's order. A
+  // button's click goes to the server through the buttons' box's own handler.
+  const cutButtons = {};  // drone -> <button>
+  function updateProgramme(frame) {
+    const p = frame.programme;
+    const label = document.getElementById("gs-programme-label");
+    if (label && label.textContent !== p.label) label.textContent = p.label;
+    const pic = document.querySelector('[data-gs="programme-picture"]');
+    if (pic) pic.classList.toggle("gs-on-air", !!p.on_air);
+    const c = comp("programme");
+    if (c && c.$el) c.$el.style.visibility = p.camera ? "visible" : "hidden";
+    const box = document.getElementById("gs-cuts");
+    if (!box) return;
+    const seen = new Set();
+    (frame.crew || []).forEach((r, i) => {
+      seen.add(r.drone);
+      let b = cutButtons[r.drone];
+      if (!b || !b.isConnected) {
+        b = document.createElement("button");
+        b.className = "gs-cut";
+        b.dataset.gs = "cut-" + r.drone;
+        b.dataset.cut = r.drone;
+        b.textContent = r.drone;
+        b.title = "cut to " + r.drone;
+        cutButtons[r.drone] = b;
+      }
+      if (box.children[i] !== b) box.insertBefore(b, box.children[i] || null);
+      b.classList.toggle("gs-on-air", !!r.on_air);
+      b.setAttribute("aria-pressed", r.on_air ? "true" : "false");
+    });
+    for (const [d, b] of Object.entries(cutButtons)) {
+      if (!seen.has(d)) { b.remove(); delete cutButtons[d]; }
+    }
+  }
+
   // The crew table: one row per drone, its texts made by the server (view.py crew_row);
   // here only drawn. A row's click goes to the server through the table's own handler.
   const crewRows = {};  // drone -> <tr>
@@ -182,7 +244,11 @@ window.gs = window.gs || {};
         tr = document.createElement("tr");
         tr.dataset.gs = "crew-" + r.drone;
         tr.dataset.drone = r.drone;
-        for (let k = 0; k < r.cells.length; k++) tr.appendChild(document.createElement("td"));
+        for (let k = 0; k < r.cells.length; k++) {
+          const td = document.createElement("td");
+          td.dataset.col = gs.ids.crew_columns[k];  // the column's key (view.py CREW_COLUMNS)
+          tr.appendChild(td);
+        }
         crewRows[r.drone] = tr;
       }
       if (body.children[i] !== tr) body.insertBefore(tr, body.children[i] || null);
@@ -192,8 +258,11 @@ window.gs = window.gs || {};
         if (td.textContent !== text) td.textContent = text;
         td.classList.toggle("gs-warn", !!(r.warn && r.warn[k]));
       });
-      if (tr.children[4]) tr.children[4].title = r.shot || "";
+      const shot = tr.querySelector('td[data-col="shot"]');
+      if (shot) shot.title = r.shot || "";
       tr.classList.toggle("gs-crew-selected", !!r.selected);
+      tr.classList.toggle("gs-crew-on-air", !!r.on_air);  // its name cell is the tally
+      tr.title = r.on_air ? r.drone + " is on air" : "";
       tr.setAttribute("aria-selected", r.selected ? "true" : "false");
     });
     for (const [d, tr] of Object.entries(crewRows)) {
@@ -236,12 +305,10 @@ window.gs = window.gs || {};
     try {
       const pv = comp("preview");
       for (const [d, pose] of Object.entries(frame.drones)) {
-        for (const which of ["preview", "overview"]) {
+        for (const which of VIEWS) {
           const m = mesh(which, "drone", d);
           if (m) placeDrone(m, pose);
         }
-        const pm = mesh("preview", "drone", d);
-        if (pm) pm.visible = d !== frame.selected;  // the camera's own airframe is not in its image
         const sp = mesh("overview", "setpoint", d);
         if (sp) {
           sp.visible = !!pose.setpoint;
@@ -260,7 +327,7 @@ window.gs = window.gs || {};
         }
       }
       for (const [a, actor] of Object.entries(frame.actors)) {
-        for (const which of ["preview", "overview"]) {
+        for (const which of VIEWS) {
           const m = mesh(which, "actor", a);
           if (m) {
             m.position.set(actor.position[0], actor.position[1], 0);
@@ -273,14 +340,10 @@ window.gs = window.gs || {};
         const id = (gs.ids.objects.overview.path || {})[d];
         if (ov && id) ov.run_method_on_component(id, "set_points", pts.length ? pts : [[0, 0, -100]], null);
       }
-      if (pv && pv.camera && frame.preview) {
-        lockPreview(pv);
-        pointPreview(pv, frame.preview);
-        gs.state.projected = projectActors(pv, frame.actors);
-      } else {
-        gs.state.projected = {};
-      }
+      updateCameraViews(frame);
+      gs.state.projected = pv && pv.camera && frame.preview ? projectActors(pv, frame.actors) : {};
       drawOverlay(frame);
+      updateProgramme(frame);
       updateMonitor(frame);
       updateCrew(frame);
       gs.state.frame = frame;

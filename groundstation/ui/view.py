@@ -3,7 +3,8 @@
 The page is a client of :class:`groundstation.telemetry.Station` only. Once per display
 tick :class:`FramePump` reads the latest telemetry and scene and turns them into one JSON
 frame (coalescing: however fast telemetry arrives, the browser gets at most one frame per
-tick, and none when nothing changed), the monitor's crew table (a row per drone) included.
+tick, and none when nothing changed), the monitor's crew table (a row per drone) and the
+programme monitor's camera and label (the drone on air, issue 17) included.
 Geometry here follows the project's camera model (``groundstation.framing.camera``: camera
 space x right, y forward, z up; screen x right, y up, [-1, 1] at the frame's edges) so the
 three.js views agree with the planner.
@@ -45,6 +46,7 @@ CREW_COLUMNS: Sequence[tuple[str, str]] = (
     ("battery", "bat."),
 )
 CREW_SHOT_CHARS = 20  # a longer shot sentence is cut to this many characters (with "…")
+PROGRAMME_SHOT_CHARS = 32  # the programme label's sentence is cut to this many characters
 
 
 class UiError(ValueError):
@@ -125,8 +127,9 @@ def frustum_world(view: CameraView, depth: float = FRUSTUM_DEPTH) -> list[Vec3]:
 
 
 def preview_camera(view: CameraView) -> dict[str, Any]:
-    """The three.js camera that renders what ``view`` sees: position, look-at point (1 m
-    along the optical axis), up vector, vertical fov (deg) and aspect."""
+    """The three.js camera that renders what ``view`` sees (the preview's, and the programme
+    monitor's): position, look-at point (1 m along the optical axis), up vector, vertical
+    fov (deg) and aspect."""
     right, forward, up = Orientation(view.yaw, view.pitch, view.roll).basis()
     p = view.position
     return {
@@ -215,12 +218,13 @@ def _pct(v: float | None) -> str:
     return "-" if v is None else f"{100.0 * v:.0f} %"
 
 
-def crew_row(drone: str, tel: Telemetry | None, selected: bool) -> dict[str, Any]:
+def crew_row(drone: str, tel: Telemetry | None, selected: bool, on_air: bool = False) -> dict[str, Any]:
     """The crew table's row of one drone from its latest telemetry: the figures (as the
     monitor has them) and ``cells``, the texts of :data:`CREW_COLUMNS` in order, with
-    ``warn`` marking the cells to show as alarms (safety not ok, a link lost, out of frame)."""
+    ``warn`` marking the cells to show as alarms (safety not ok, a link lost, out of frame).
+    ``on_air``: the programme shows this drone (the page marks its name, the tally)."""
     if tel is None:
-        return {"drone": drone, "selected": selected, "heard": False, "mode": "", "armed": False,
+        return {"drone": drone, "selected": selected, "on_air": on_air, "heard": False, "mode": "", "armed": False,
                 "safety": "", "link_ok": False, "mocap_ok": False, "shot": "", "shot_progress": None,
                 "in_frame": None, "framing_error": None, "battery": None,
                 "cells": [drone, "no telemetry"] + ["-"] * (len(CREW_COLUMNS) - 2),
@@ -232,6 +236,7 @@ def crew_row(drone: str, tel: Telemetry | None, selected: bool) -> dict[str, Any
     return {
         "drone": drone,
         "selected": selected,
+        "on_air": on_air,
         "heard": True,
         "mode": tel.mode,
         "armed": tel.armed,
@@ -251,9 +256,34 @@ def crew_row(drone: str, tel: Telemetry | None, selected: bool) -> dict[str, Any
     }
 
 
-def crew_rows(selected: str, drones: Sequence[str], telemetry: Mapping[str, Telemetry | None]) -> list[dict[str, Any]]:
+def crew_rows(selected: str, drones: Sequence[str], telemetry: Mapping[str, Telemetry | None],
+              on_air: str | None = None) -> list[dict[str, Any]]:
     """The monitor's crew table: one row per drone of the station, in the station's order."""
-    return [crew_row(d, telemetry.get(d), d == selected) for d in drones]
+    return [crew_row(d, telemetry.get(d), d == selected, d == on_air) for d in drones]
+
+
+def programme_view(programme: Mapping[str, Any], t: float, views: Mapping[str, CameraView],
+                   telemetry: Mapping[str, Telemetry | None]) -> dict[str, Any]:
+    """The programme monitor (issue 17) from the scene's ``programme`` at station time ``t``:
+    the drone on air (None: black), how long it has been, the shot it flies now (its
+    telemetry's; the sentence of its cut while none is heard), the automatic editor's state,
+    the ``label`` the page shows, and the ``camera`` to render it from (as the preview's,
+    :func:`preview_camera`; None while nothing is on air or its camera is unknown)."""
+    on_air = programme.get("on_air") or None
+    auto = bool(programme.get("auto"))
+    cuts = programme.get("cuts") or ()
+    if on_air is None:
+        label = "PROGRAMME: black" if cuts else "PROGRAMME: nothing on air"
+        return {"on_air": None, "auto": auto, "for_s": None, "shot": "", "label": label, "camera": None}
+    tel = telemetry.get(on_air)
+    shot = tel.shot if tel is not None and tel.shot else next(
+        (c.get("sentence") or "" for c in reversed(cuts) if c.get("drone") == on_air), "")
+    for_s = max(0.0, t - float(programme.get("since") or 0.0))
+    what = f"'{shorten(shot, PROGRAMME_SHOT_CHARS)}'" if shot else "(no shot)"
+    view = views.get(on_air)
+    return {"on_air": on_air, "auto": auto, "for_s": for_s, "shot": shot,
+            "label": f"PROGRAMME: {on_air} {what} {for_s:.1f} s",
+            "camera": preview_camera(view) if view is not None else None}
 
 
 def _drone_pose(tel: Telemetry | None, view: CameraView | None) -> dict[str, Any] | None:
@@ -280,6 +310,7 @@ def build_frame(selected: str, drones: Sequence[str], telemetry: Mapping[str, Te
     sel_tel = telemetry.get(selected)
     sel_view = views.get(selected)
     actors = {n: list(p) for n, p in scene.actors.items()}
+    programme = programme_view(scene.programme, scene.t, views, telemetry)
     frame: dict[str, Any] = {
         "t": scene.t,
         "selected": selected,
@@ -287,7 +318,8 @@ def build_frame(selected: str, drones: Sequence[str], telemetry: Mapping[str, Te
         "cameras": {},
         "actors": {n: {"position": p, "heading": scene.actor_headings.get(n, 0.0)} for n, p in actors.items()},
         "monitor": monitor_values(sel_tel),
-        "crew": crew_rows(selected, drones, telemetry),
+        "crew": crew_rows(selected, drones, telemetry, programme["on_air"]),
+        "programme": programme,
         "targets": {n: list(xy) for n, xy in (sel_tel.target_screen.items() if sel_tel else ())},
         "screen": {n: list(xy) for n, xy in (sel_tel.screen.items() if sel_tel else ())},
         "preview": None,
