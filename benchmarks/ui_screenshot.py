@@ -7,6 +7,7 @@ target in the preview, then writes docs/img/ui.png and benchmarks/results/ui.jso
 page's measured frame rate and how well A is framed).
 
     python benchmarks/ui_screenshot.py [--out docs/img/ui.png]
+    python benchmarks/ui_screenshot.py --scenario dialogue-edit   # the README's: two drones, one on air
 """
 
 from __future__ import annotations
@@ -32,6 +33,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "img" / "ui.png"))
     ap.add_argument("--timeout", type=float, default=90.0, help="s to wait for the shot to settle")
+    ap.add_argument("--scenario", default=None,
+                    help="a scenario whose own script flies several drones with the automatic editor on "
+                         "(dialogue-edit, the README's screenshot): shot once the editor has cut, the drone "
+                         "off air selected, so the preview and the programme show two cameras")
     a = ap.parse_args()
     chromium = shutil.which("chromium")
     if chromium is None:
@@ -47,8 +52,8 @@ def main() -> int:
     import tempfile
     script = Path(tempfile.mkdtemp(prefix="gs-shot-")) / "page.txt"
     script.write_text("wait 900s\n")
-    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "--ui", "--ui-port", str(port),
-                             "--script", str(script)],
+    how = ["--scenario", a.scenario] if a.scenario else ["--script", str(script)]
+    proc = subprocess.Popen([sys.executable, "-m", "groundstation", "sim", "--ui", "--ui-port", str(port), *how],
                             cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         for _ in range(600):
@@ -60,8 +65,13 @@ def main() -> int:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=chromium, args=ARGS)
             page = browser.new_page(viewport={"width": 1240, "height": 830})
+            if a.scenario:
+                # the page's build holds the station's loop (README, web interface): after take-off
+                time.sleep(8.0)
             page.goto(f"http://127.0.0.1:{port}/")
             page.wait_for_function("window.gs && gs.state.applied > 2", timeout=30000)
+            if a.scenario:
+                return _programme_shot(page, Path(a.out))
             for line in ("arm", "takeoff", "MS on A 34left screencenter"):
                 page.fill("#gs-line", line)
                 page.press("#gs-line", "Enter")
@@ -94,6 +104,25 @@ def main() -> int:
     res.mkdir(parents=True, exist_ok=True)
     (res / "ui.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result))
+    return 0
+
+
+def _programme_shot(page, out: Path) -> int:
+    """The programme monitor's screenshot: a fresh automatic cut, the drone off air selected."""
+    page.wait_for_function("gs.state.frame.programme.on_air && gs.state.programmeCamera"
+                           " && gs.state.frame.crew.every((r) => r.shot)", timeout=60000, polling=500)
+    first = page.evaluate("gs.state.frame.programme.on_air")
+    page.wait_for_function(f"gs.state.frame.programme.on_air && gs.state.frame.programme.on_air !== '{first}'",
+                           timeout=30000, polling=200)  # a fresh cut: seconds before the next
+    on_air = page.evaluate("gs.state.frame.programme.on_air")
+    other = next(r["drone"] for r in page.evaluate("gs.state.frame.crew") if r["drone"] != on_air)
+    page.click(f'[data-gs="crew-{other}"]')
+    page.wait_for_function(f"gs.state.frame.selected === '{other}'", timeout=10000)
+    time.sleep(2.5)  # a few seconds of rolling plots, the shot on air running
+    out.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(out), full_page=True)
+    print(json.dumps({"programme": page.evaluate("gs.state.frame.programme.label"), "selected": other,
+                      "display_frames_per_s": page.evaluate("gs.rate(60)"), "screenshot": str(out)}))
     return 0
 
 

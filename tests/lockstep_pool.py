@@ -17,6 +17,7 @@ would copy mid-lock; ``fly`` must be a module-level function of an importable mo
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import shutil
@@ -34,6 +35,8 @@ _folder: Path | None = None
 
 def _low_priority() -> None:
     os.nice(19)  # the real-time tests come first; these only fill the idle time
+    # the flights' warnings are the tests' to read (in the summaries), not the test run's output
+    logging.disable(logging.WARNING)
 
 
 def folder(name: str) -> str:

@@ -18,6 +18,7 @@ import json
 import logging
 import math
 import socket
+import threading
 import tempfile
 import time
 from http.cookies import SimpleCookie
@@ -539,11 +540,15 @@ async def serve_ui(station: Station, *, host: str = DEFAULT_HOST, port: int = DE
                    token: str | None = None, preview_rate_hz: float = DEFAULT_RATE_HZ,
                    video_url: str | None = None, cameras: Sequence[str] | None = None,
                    on_ready: Callable[[str], None] | None = None) -> None:
-    """Serve the interface for ``station`` on http://host:port/ inside the running loop,
-    until cancelled. Loopback by default; any other address needs ``token`` (checked on
-    every request and websocket). ``preview_rate_hz`` is the display rate: each page gets
-    at most one frame per tick, however fast telemetry comes. ``on_ready(url)`` is called
-    once the socket listens (with the real port when ``port`` is 0)."""
+    """Serve the interface for ``station`` on http://host:port/ until cancelled. The web
+    server (NiceGUI, uvicorn) runs in a thread of its own, with its own event loop: building
+    a page for a browser that connects takes 100-400 ms of Python, which in the station's
+    loop held every drone's setpoints back past the stream's watchdog. Every call on the
+    station goes back to the station's loop (:class:`StationProxy`). Loopback by default;
+    any other address needs ``token`` (checked on every request and websocket).
+    ``preview_rate_hz`` is the display rate: each page gets at most one frame per tick,
+    however fast telemetry comes. ``on_ready(url)`` is called (in the station's loop) once
+    the socket listens (with the real port when ``port`` is 0)."""
     global _served
     check_binding(host, port, token)
     if not 1.0 <= preview_rate_hz <= 60.0:
@@ -559,6 +564,7 @@ async def serve_ui(station: Station, *, host: str = DEFAULT_HOST, port: int = DE
 
     cams = list(cameras) if cameras is not None else _default_cameras()
     shared: dict[str, Any] = {"frames": 0, "last_reply": None}
+    station = StationProxy(station, asyncio.get_running_loop())
     app = FastAPI()
 
     @app.get("/api/state")
@@ -576,24 +582,69 @@ async def serve_ui(station: Station, *, host: str = DEFAULT_HOST, port: int = DE
                 message_history_length=200, favicon="🎥")
     asgi = TokenGate(app, token) if token is not None else app
     server = _Server(uvicorn.Config(asgi, log_level="warning", lifespan="on", access_log=False))
-    serving = asyncio.ensure_future(server.serve(sockets=[sock]))
+    failed: list[BaseException] = []
+
+    def run() -> None:  # the web server's thread
+        try:
+            asyncio.run(server.serve(sockets=[sock]))
+        except BaseException as exc:  # noqa: BLE001 - reported to the station's loop below
+            failed.append(exc)
+
+    thread = threading.Thread(target=run, name="web-ui", daemon=True)
+    thread.start()
     try:
         while not server.started:
-            if serving.done():
-                serving.result()
+            if not thread.is_alive():
+                if failed:
+                    raise failed[0]
                 raise UiError(f"web interface on {host}:{port} stopped while starting")
             await asyncio.sleep(0.05)
         if on_ready is not None:
             on_ready(ui_url(host, sock.getsockname()[1], token))
-        await asyncio.shield(serving)
-    except asyncio.CancelledError:
-        server.should_exit = True
-        await serving
-        raise
+        while thread.is_alive():
+            await asyncio.sleep(0.2)
+        if failed:
+            raise failed[0]
     finally:
-        if not serving.done():
-            server.should_exit = True
+        server.should_exit = True
+        await asyncio.to_thread(thread.join, 10.0)
         sock.close()
+
+
+class StationProxy:
+    """A :class:`~groundstation.telemetry.Station` for the web server's thread: each call
+    runs on the station's own loop (``home``), so the page reads the runtime's state
+    between ticks, never in the middle of one."""
+
+    def __init__(self, station: Station, home: asyncio.AbstractEventLoop, timeout: float = 5.0) -> None:
+        self._station, self._home, self._timeout = station, home, timeout
+
+    def _call(self, fn: Callable[[], Any]) -> Any:
+        async def call() -> Any:
+            return fn()
+        return asyncio.run_coroutine_threadsafe(call(), self._home).result(self._timeout)
+
+    @property
+    def drones(self) -> Sequence[str]:
+        return self._call(lambda: list(self._station.drones))
+
+    @property
+    def actors(self) -> Sequence[str]:
+        return self._call(lambda: list(self._station.actors))
+
+    @property
+    def selected(self) -> str:
+        return self._call(lambda: self._station.selected)
+
+    def telemetry(self, drone: str) -> Any:
+        return self._call(lambda: self._station.telemetry(drone))
+
+    def scene(self) -> Any:
+        return self._call(self._station.scene)
+
+    async def execute(self, line: str, drone: str | None = None) -> Reply:
+        future = asyncio.run_coroutine_threadsafe(self._station.execute(line, drone), self._home)
+        return await asyncio.wrap_future(future)
 
 
 def _listen(host: str, port: int) -> socket.socket:
