@@ -431,6 +431,9 @@ class SupervisorState:
     failing_since: float | None = None
     link_lost_at: float | None = None
     battery_warned: bool = False
+    #: the first tick's time (s), and whether "no fresh mocap" was said on the ground
+    started: float | None = None
+    no_mocap_said: bool = False
     #: divergence: since when (s) each error has been above its bound, and its value then
     #: (m, rad); None while within it
     yaw_since: float | None = None
@@ -641,6 +644,11 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
     return s, None
 
 
+#: s: a drone the mocap has not yet seen since the station started is not reported missing
+#: before this (its first frames are on their way; take-off is refused all the same)
+NEVER_SEEN_GRACE_S = 2.0
+
+
 def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
               cfg: SafetyConfig = SafetyConfig(), arena: ArenaConfig | None = None
               ) -> tuple[SupervisorState, Decision]:
@@ -650,6 +658,8 @@ def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
     controller failure. Events come once, on each change of state or reason."""
     s, i = state, inputs
     ev: list[SafetyEvent] = []
+    if s.started is None:
+        s = replace(s, started=t)
     s, good, why = _watch_pose(s, i, cfg, t)
     lost_for = math.inf if s.last_good is None else max(0.0, t - s.last_good)
     if good and lost_for > cfg.mocap_hold_timeout:
@@ -668,10 +678,14 @@ def supervise(state: SupervisorState, inputs: SupervisorInputs, t: float,
         s = replace(s, failing_since=None, link_lost_at=None, fresh_since=None)
         fresh = good and lost_for <= cfg.takeoff_mocap_max_age
         new = "ok" if fresh else "no-mocap"
+        if fresh:
+            s = replace(s, no_mocap_said=False)
+        elif not s.no_mocap_said and not (s.last_good is None and t - s.started < NEVER_SEEN_GRACE_S):
+            # said once; not while a station that just started waits for the mocap's first frames
+            ev.append(SafetyEvent("warning", f"no fresh mocap of the drone ({why}): "
+                                  "take-off refused until it is back"))
+            s = replace(s, no_mocap_said=True)
         if s.state != new:
-            if new == "no-mocap":
-                ev.append(SafetyEvent("warning", f"no fresh mocap of the drone ({why}): "
-                                      "take-off refused until it is back"))
             s = replace(s, state=new, reason="", since=t)
         return s, Decision("fly", s.state, "" if fresh else why, tuple(ev))
 

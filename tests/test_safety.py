@@ -235,12 +235,18 @@ def test_take_off_needs_fresh_good_mocap_link_and_battery():
 
 
 def test_on_the_ground_without_mocap_says_so_once():
+    # a station that just started: the drone's first frames are on their way, not said yet
     s, d = supervise(SupervisorState(), SupervisorInputs(None), 0.0, CFG)
-    assert d.state == "no-mocap" and d.action == "fly" and "take-off refused" in d.events[0].message
-    s, d = supervise(s, SupervisorInputs(None), 0.02, CFG)
+    assert d.state == "no-mocap" and d.action == "fly" and not d.events
+    s, d = supervise(s, SupervisorInputs(None), 2.1, CFG)  # never seen after 2 s: said
+    assert d.state == "no-mocap" and "take-off refused" in d.events[0].message
+    s, d = supervise(s, SupervisorInputs(None), 2.12, CFG)
     assert not d.events
-    s, d = supervise(s, SupervisorInputs(0.01), 0.04, CFG)
-    assert d.state == "ok"
+    s, d = supervise(s, SupervisorInputs(0.01), 2.14, CFG)
+    assert d.state == "ok" and not d.events
+    # seen, then lost on the ground: said at once
+    s, d = supervise(s, SupervisorInputs(0.5), 2.16, CFG)
+    assert d.state == "no-mocap" and "take-off refused" in d.events[0].message
 
 
 def test_config_from_arena_toml_and_its_errors():
