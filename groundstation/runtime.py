@@ -1344,8 +1344,9 @@ class Runtime:
             self.event(None, "info", f"automatic editor {'on' if on else 'off'}")
             return f"auto {'on' if on else 'off'}: " + self._air(t), ()
         if name == "cut":
-            self._cast_to = args[0]
-            return self._cut_command(args[0], t, world), ()
+            message = self._cut_command(args[0], t, world)
+            self._cast_to = args[0]  # the reply is the drone put on air's
+            return message, ()
         d = self.drone_loops[cmd.drone]
         if name == "arm":
             await d.vehicle.set_mode("GUIDED_NOGPS" if d.vehicle.dialect.name == "ardupilot" else "POSCTL")
