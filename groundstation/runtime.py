@@ -46,7 +46,8 @@ from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
 from groundstation.casting import (Candidate, CastingError, CrewMember, Request, assign, conflicts, load_crew_config,
                                    plan_crew, subject_points)
 from groundstation.crew import CrewBoard, CrewLink, CrewState, others
-from groundstation.editor import Programme, ShotView, auto_cut, cut_legal, load_editor_config, may_cut
+from groundstation.editor import (Programme, ShotView, auto_cut, cut_legal, load_editor_config, may_cut,
+                                  overdue)
 from groundstation.types import AttitudeCommand, NavSetpoint, Pose, PoseFrame, ShotSpec, Vec3, WorldState
 from groundstation.world import Tracker, load_tracker_config
 
@@ -883,6 +884,7 @@ class Runtime:
         #: the programme: the drone on air, the cuts (groundstation/editor.py)
         self.programme = Programme()
         self._edited_at = -math.inf  # station s: the automatic editor last looked
+        self._overdue_said = -math.inf  # the on-air shot (its since) said to be overdue
         self.log_path = Path(log_path) if log_path else None
         self.safety_config: SafetyConfig = load_safety_config(config_dir)
         self.actor_radius = config.arena.actor_radius
@@ -1179,6 +1181,12 @@ class Runtime:
         choice = auto_cut(self.programme, t, self._views(world), self.editor_config)
         if choice is not None:
             self.cut(t, choice[0], choice[1])
+        elif self.programme.on_air is not None and overdue(self.programme.on_air_for(t), self.editor_config) \
+                and self._overdue_said != self.programme.since:
+            self._overdue_said = self.programme.since  # once a shot
+            self.event(self.programme.on_air, "warning",
+                       f"on air {self.programme.on_air_for(t):.0f} s (max_shot_s {self.editor_config.max_shot_s:g}): "
+                       "no other drone offers a legal, settled shot to cut to")
 
     def cut(self, t: float, drone: str, reason: str) -> None:
         """Put ``drone`` on air at ``t`` (editor.BLACK: nothing): the programme, an event,

@@ -228,3 +228,18 @@ def test_auto_with_one_drone_and_a_bad_rate_are_one_line_refusals():
     assert off.ok
     with pytest.raises(CutListError, match="not a number"):
         parse_rate("twenty-five")
+
+
+def test_an_overdue_shot_with_nothing_legal_to_cut_to_is_said_once():
+    from groundstation.editor import Programme, ShotView
+    from groundstation.types import ShotSize
+    actors = {"A": (-1.0, 0.0, 1.6), "B": (1.0, 0.0, 1.6)}
+    views = {"D1": ShotView("D1", "MS on A and B", ShotSize.MS, ("A", "B"), (0.0, -3.0, 1.6), actors, True, 0.01),
+             "D2": ShotView("D2", "MS on B and A", ShotSize.MS, ("B", "A"), (0.5, 3.0, 1.6), actors, True, 0.01)}
+    rt = Runtime(replace(load_station_config()), load_config(), Clock(1.0))
+    rt._views = lambda world: views  # D2 stands across the line from D1: never a legal cut
+    rt.programme = Programme("D1", 0.0, True)
+    for t in (6.0, 11.9, 12.0, 12.5, 20.0):
+        rt.edit(t, None)
+    said = [m for _, _, lvl, m in rt.events if lvl == "warning"]
+    assert rt.programme.on_air == "D1" and len(said) == 1 and "max_shot_s 12" in said[0], said
