@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import pickle
 import shutil
 import tempfile
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -35,8 +36,8 @@ _folder: Path | None = None
 
 def _low_priority() -> None:
     os.nice(19)  # the real-time tests come first; these only fill the idle time
-    # the flights' warnings are the tests' to read (in the summaries), not the test run's output
-    logging.disable(logging.WARNING)
+    # the flights' warnings and errors are the tests' to read (in the summaries), not the run's output
+    logging.disable(logging.CRITICAL)
 
 
 def folder(name: str) -> str:
@@ -47,6 +48,13 @@ def folder(name: str) -> str:
     path = _folder / name
     path.mkdir(parents=True, exist_ok=True)
     return str(path)
+
+
+def _packed(fly: Callable[[Any], Any], job: Any) -> bytes:
+    """``fly(job)`` pickled in the worker: the pool's result thread in the test process then
+    only receives bytes. Unpickling a flight's tick records there (megabytes of dicts) held
+    the GIL for a quarter of a second, and stalled the real-time tests running meanwhile."""
+    return pickle.dumps(fly(job), protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def _key(fly: Callable, job: Any) -> tuple:
@@ -61,14 +69,14 @@ def submit(fly: Callable[[Any], Any], jobs: Sequence[Any]) -> None:
                                     initializer=_low_priority)
     for job in jobs:
         if _key(fly, job) not in _futures:
-            _futures[_key(fly, job)] = _pool.submit(fly, job)
+            _futures[_key(fly, job)] = _pool.submit(_packed, fly, job)
 
 
 def fly_all(fly: Callable[[Any], Any], jobs: Sequence[Any]) -> list:
     """``[fly(job) for job in jobs]``, from the background flights (started now if they
     were not)."""
     submit(fly, jobs)
-    return [_futures[_key(fly, job)].result() for job in jobs]
+    return [pickle.loads(_futures[_key(fly, job)].result()) for job in jobs]
 
 
 def shutdown() -> None:

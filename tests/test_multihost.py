@@ -277,7 +277,8 @@ def test_two_station_hosts_a_mocap_host_and_a_remote_share_one_shoot(tmp_path):
         # a sample the station could not judge (in_frame None: no fresh pose that tick) counts as not framed
         framed = [bool(r["in_frame"]) for r in rs[len(rs) // 2:]]
         assert sum(framed) / len(framed) > 0.9, (d, sum(framed) / len(framed))
-        assert rs[-1]["p"][2] > 1.0, (d, rs[-1])
+        last = next((r for r in reversed(rs) if r["p"] is not None), rs[-1])  # (None: no fresh pose that tick)
+        assert last["p"] is not None and last["p"][2] > 1.0, (d, last)
     # station 2 killed: its drones land on their autopilots' failsafes; station 1's fly on
     for body in ("drone3", "drone4"):
         late = at(body, w_kill + 13.0, w_kill + 16.0)
