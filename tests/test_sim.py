@@ -90,17 +90,22 @@ def _occlude(ms: int):
     return inject
 
 
-def test_a_50_ms_mocap_drop_keeps_flying(tmp_path):
-    events, phase, tel, _ = _fly_fault(tmp_path, _occlude(50), 2.0)
-    assert phase == "flying"  # (a scheduling hiccup of this process may hold a tick or two: not asserted)
-    assert not any("landing" in e for e in events), events
+def test_a_50_ms_mocap_drop_keeps_flying_and_a_200_ms_one_holds_then_flies_on(tmp_path):
+    """One flight: a 50 ms drop, 2 s of flight, then a 200 ms drop."""
+    seen: dict = {}
 
-
-def test_a_200_ms_mocap_drop_holds_then_flies_on(tmp_path):
-    events, phase, tel, logged = _fly_fault(tmp_path, _occlude(200), 2.0)
+    async def inject(sim):
+        await _occlude(50)(sim)
+        await sim.clock.sleep(2.0)
+        seen["after_50"] = list(_events(sim)), sim.runtime.drone_loops["D1"].phase
+        await _occlude(200)(sim)
+    events, phase, tel, logged = _fly_fault(tmp_path, inject, 2.0)
+    events_50, phase_50 = seen["after_50"]
+    assert phase_50 == "flying"  # (a scheduling hiccup of this process may hold a tick or two: not asserted)
+    assert not any("landing" in e for e in events_50), events_50
     assert any("mocap lost" in e and "holding" in e for e in events), events
     assert any("mocap back" in e for e in events), events
-    assert phase == "flying"  # (a scheduling hiccup of this process may hold a tick or two: not asserted)
+    assert phase == "flying" and not any("landing" in e for e in events), events
     assert any("mocap lost" in m for m in logged)
 
 
