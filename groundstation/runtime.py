@@ -878,7 +878,6 @@ class Runtime:
         self._crew_watched = -math.inf  # station s: the crew's placements last looked at
         self._crew_backoff = self.crew_config.replan_period_s  # s until the next look
         self._crew_stuck: tuple = ()  # the drones (and shots) the last look could not place better
-        self._crew_search: asyncio.Task | None = None  # watch_crew's search, off the loop
         self._cast_to = ""  # the drone an any: line went to (its reply's drone)
         self.editor_config = load_editor_config(config_dir)
         #: the programme: the drone on air, the cuts (groundstation/editor.py)
@@ -1115,22 +1114,11 @@ class Runtime:
             self._crew_backoff = min(8.0 * period, 2.0 * self._crew_backoff)
         requests = [views[n][0] for n in bad]
         others = fixed + [m for n, (_, m) in views.items() if n not in bad]
-        if getattr(asyncio.get_running_loop(), "virtual_time", False):
-            self._replace_crew(t, world, requests, self._plan_crew(requests, others, world), illegal, shots, why)
-        elif self._crew_search is None or self._crew_search.done():
-            # the search runs off the loop (tens of ms); its result is applied when it comes
-            self._crew_search = asyncio.get_running_loop().create_task(
-                self._search_crew(requests, others, world, illegal, shots, why))
-
-    async def _search_crew(self, requests: list, others: list, world: WorldState, illegal: int, shots: tuple,
-                           why: dict) -> None:
-        try:
-            choices = await self._plan_crew_off_loop(requests, others, world)
-        except CastingError as exc:
-            self.event(None, "warning", f"crew re-planning failed: {exc}")
-            return
-        t = self.clock.now()
-        self._replace_crew(t, self.world(t), requests, choices, illegal, shots, why)
+        # on the loop, at most once a replan_period_s (backing off while stuck): in a worker
+        # thread the search, CPU-bound, held the GIL against the loop's every I/O call (the
+        # convoy effect) and four drones in each other's way lost their mocap for 0.15-0.4 s
+        # each second (the multi-host test); a direction's one search goes off the loop
+        self._replace_crew(t, world, requests, self._plan_crew(requests, others, world), illegal, shots, why)
 
     def _replace_crew(self, t: float, world: WorldState, requests: list, choices: dict, illegal: int, shots: tuple,
                       why: dict) -> None:
@@ -1765,6 +1753,10 @@ class Runtime:
         self.warm_up()
         gc.collect()
         gc.freeze()  # the loop's objects are long-lived; keep GC pauses out of the ticks
+        # a CPU-bound thread (a direction's crew search, the web page's build) holds the GIL
+        # up to the switch interval each time the loop's thread gives it up for a system call:
+        # 1 ms instead of Python's 5 ms keeps the ticks near their slots meanwhile
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
         for d in self.drone_loops.values():
             self.tasks.append(asyncio.get_running_loop().create_task(self.run_drone(d), name=f"tick-{d.name}"))
             if d.name in self.vehicle_pose:
@@ -1780,8 +1772,6 @@ class Runtime:
                 except Exception as exc:  # noqa: BLE001
                     self.event(d.name, "error", f"land at stop failed: {exc}")
             await d.close_stream()
-        if self._crew_search is not None:
-            self._crew_search.cancel()
         for task in self.tasks:
             task.cancel()
         await asyncio.gather(*self.tasks, return_exceptions=True)
