@@ -49,7 +49,7 @@ from groundstation.framing.sphere import sphere_coords
 from groundstation.framing.toric import ToricCoords, screen_alpha, toric_coords, toric_position
 from groundstation.framing.vec import Vec
 from groundstation.safety import geofence_bounds
-from groundstation.types import CameraGoal, Pose, ShotSpec, SubjectSpec, Transition as Cut, WorldState
+from groundstation.types import CameraGoal, Movement, Pose, ShotSpec, SubjectSpec, Transition as Cut, WorldState
 
 EASES = ("linear", "sine", "smoothstep")
 MODES = ("framing", "linear")
@@ -91,6 +91,12 @@ class PlannerConfig:
     #: the actors are planned where they will be this far ahead (s) of the tick: the mocap's
     #: age and the control period are added to it by the runtime (latency compensation)
     lead_s: float = 0.0
+    #: camera moves (groundstation/moves.py): a pan or tilt without a duration turns at
+    #: ``pan_rate_deg`` (deg/s, eased); a track or crane whose end composition gives no
+    #: profile / vertical angle goes ``track_step_deg`` / ``crane_step_deg`` (deg) its way
+    pan_rate_deg: float = 20.0
+    track_step_deg: float = 30.0
+    crane_step_deg: float = 15.0
 
 
 def _check_tables(raw: Mapping) -> None:
@@ -119,7 +125,8 @@ def planner_config_from_table(table: Mapping) -> PlannerConfig:
             kwargs[key] = value
         else:
             kwargs[key] = number(value, f"{where}.{key}",
-                                 positive=key in ("default_speed", "max_goal_speed", "profile_rate_deg"))
+                                 positive=key in ("default_speed", "max_goal_speed", "profile_rate_deg", "pan_rate_deg",
+                                                "track_step_deg", "crane_step_deg"))
             if kwargs[key] < 0:
                 raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
     cfg = PlannerConfig(**kwargs)
@@ -714,6 +721,12 @@ class Transition:
     #: the framing the camera really had when subjects were outside the frame: the start
     #: pans from it to ``start`` over ``PlannerConfig.pan_in_s``
     pan_from: FramingPoint | None = None
+    #: a camera move (groundstation/moves.py): the invariant flown ("pan", "tilt",
+    #: "dolly", "track", "crane"; "" a plain transition), the words as written, and its
+    #: amount as asked (rad of sweep; a dolly's end / start distance)
+    move: str = ""
+    move_said: str = ""
+    move_asked: float = 0.0
 
     def progress(self, t: float) -> float:
         """Clamped (t - t0) / (tf - t0): 0 before the start, 1 from tf on."""
@@ -765,6 +778,8 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
 def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
           arena: ArenaConfig, hint: Placement | None,
           extra: Mapping[str, float] | None = None) -> tuple[Placement, FramingPoint, float, list[str]]:
+    if tr.move in ("pan", "tilt"):
+        return _aim_tick(tr, poses, t, camera, cfg, arena, extra)
     if tr.start.manifold == "orbit":
         hint = None  # an orbit's placements are on the other side of the pair: no hint for its torus
     final = place(tr.spec, poses, camera, hint)
@@ -791,10 +806,102 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
     return placement, point, s, warnings + more
 
 
+def _aim_stub(spec: ShotSpec, w: float = 1.0) -> FramingPoint:
+    names = tuple(s.name for s in spec.subjects)
+    return FramingPoint(names, tuple(s.screen for s in spec.subjects), 0.0, 0.0, spec.framed_height, weight=w)
+
+
+def _aimed(stub: FramingPoint, position: Vec, orientation: Orientation, poses: Mapping[str, Pose],
+           camera: Camera) -> tuple[Placement, FramingPoint]:
+    """What a camera at ``position`` aimed so frames, and the framing point that says it
+    (each subject where it is seen; one behind the camera far outside the frame)."""
+    placement = placement_at(position, orientation, stub, poses, camera)
+    screen = tuple(placement.screen[n] if placement.depth[n] > 0.0 else (9.0, 0.0) for n in stub.subjects)
+    return placement, replace(stub, screen=screen)
+
+
+def _aim_tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
+              arena: ArenaConfig, extra: Mapping[str, float] | None) -> tuple[Placement, FramingPoint, float, list[str]]:
+    """A pan or tilt (groundstation/moves.py): the camera where the move started (pushed
+    out of an actor's way, if one walks up to it), its aim turned by the eased weight from
+    the start's orientation to the aim at the end composition from there, re-solved on the
+    poses now; after tf that aim held, tracking the subjects."""
+    s = tr.progress(t)
+    w = ease(tr.ease, s)
+    stub = _aim_stub(tr.spec, w)
+    radius = arena.actor_radius + cfg.clearance_margin
+    position = clear_position(tr.start_position, poses, set(tr.actors) | set(stub.subjects), radius, arena, extra)
+    warnings = []
+    if math.dist(position, tr.start_position) > 1e-9:
+        warnings.append(f"an actor came within the safety radius of the {tr.move}'s camera position: the camera "
+                        f"steps out of the way to ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f})")
+    end = _aim(camera, position, stub.subjects, stub.screen, poses)
+    o0 = tr.start_orientation
+    yaw = vec.wrap(o0.yaw + w * _turned(o0.yaw, end.yaw, tr.turn))
+    pitch = camera.mount.clamp_pitch(o0.pitch + w * (end.pitch - o0.pitch))
+    placement, point = _aimed(stub, position, Orientation(yaw, pitch, 0.0), poses, camera)
+    return placement, point, s, warnings
+
+
+def _plan_aim_move(spec: ShotSpec, poses: Mapping[str, Pose], drone: Pose, orientation: Orientation,
+                   camera: Camera, t0: float, cfg: PlannerConfig, mode: str, names: tuple[str, ...],
+                   move: Movement) -> Transition:
+    """A pan or tilt from where the camera stands and looks (moves.plan_aim_move)."""
+    from groundstation.moves import plan_aim_move
+    stub = _aim_stub(spec)
+    end = _aim(camera, drone.position, stub.subjects, stub.screen, poses)
+    held, _ = _aimed(stub, drone.position, end, poses, camera)
+    framed = {n: camera.framed_height(d) for n, d in held.depth.items() if d > 0.0}
+    plan = plan_aim_move(move, spec, drone.position, orientation, end, held.residual, framed, camera, cfg)
+    _, start = _aimed(_aim_stub(spec, 0.0), drone.position, orientation, poses, camera)
+    if spec.duration_s is not None:
+        duration = spec.duration_s
+    else:
+        duration = abs(plan.asked) / math.radians(cfg.pan_rate_deg)
+    duration = max(duration, cfg.min_duration)
+    return Transition(spec, mode, t0, t0 + duration, start, drone.position, orientation, drone.position, end,
+                      0.0, cfg.ease, names, plan.turn, plan.notes, None, plan.kind, plan.said, plan.asked)
+
+
+def _within_limits(plan, start: FramingPoint, poses: Mapping[str, Pose], camera: Camera, cfg: PlannerConfig,
+                   arena: ArenaConfig, actors: Collection[str]):
+    """A sphere move (moves.MovePlan) whose end the safety rules move (an actor's safety
+    radius, the geofence): a dolly goes as far as allowed (said), a track or crane, which
+    keep the distance, is refused."""
+    from groundstation.moves import MoveError, sphere_spec
+    from groundstation.framing.placement import sphere_distance
+    name = start.subjects[0]
+    asked = sphere_distance(camera, plan.end.framed_height, plan.end.screen[0])
+    final = place(plan.spec, poses, camera)
+    allowed, why = _allowed(final, end_point(plan.spec, final), plan.spec, poses, camera, arena, cfg,
+                            tuple(actors), None)
+    reached = allowed.distances.get(name, asked)
+    if abs(reached - asked) <= 0.02 * asked:
+        return plan
+    begun = sphere_distance(camera, start.framed_height, start.screen[0])
+    limit = "; ".join(why) or "the safety rules"
+    if plan.kind == "dolly" and abs(math.log(reached / begun)) >= math.log(1.05) and allowed.sphere is not None:
+        end = replace(plan.end, framed_height=plan.end.framed_height * reached / asked)
+        note = (f"{plan.said}: the camera stops {reached:.2f} m from {name!r} instead of {asked:.2f} m "
+                f"({'its safety radius' if reached > asked else 'the geofence'}): framed {end.framed_height:.2f} m high")
+        return replace(plan, end=end, spec=sphere_spec(end, plan.spec), asked=reached / begun,
+                       notes=plan.notes + (note,))
+    raise MoveError(f"{plan.said}: the {plan.kind} cannot keep {'its distance' if plan.kind != 'dolly' else 'moving'} "
+                    f"from {name!r} ({begun:.2f} m): at its end {limit}")
+
+
+def held_end(tr: Transition, world: WorldState, t: float, camera: Camera, cfg: PlannerConfig,
+             arena: ArenaConfig) -> tuple[Placement, FramingPoint]:
+    """Where ``tr`` holds its shot once done, against the poses of ``world`` (the start of
+    the next move of a moving shot)."""
+    placement, point, _, _ = _tick(tr, _poses(tr.spec, world), max(t, tr.tf), camera, cfg, arena, None)
+    return placement, point
+
+
 def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Camera, t0: float,
                     cfg: PlannerConfig, arena: ArenaConfig, *, mode: str = "framing",
                     camera_pitch: float | None = None, actors: Collection[str] | None = None,
-                    turn: int = 0) -> Transition:
+                    turn: int = 0, move: Movement | None = None) -> Transition:
     """Plan the move from the drone's current framing to ``spec``, starting at ``t0`` (s).
 
     ``drone`` is the drone's pose now (its heading is the camera's yaw); ``camera_pitch``
@@ -807,24 +914,45 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
     ``cfg.default_speed``; at least ``cfg.min_duration``, and long enough that the goal,
     eased, never moves faster than ``cfg.max_goal_speed`` along it (warned). A cut
     (``spec.transition`` = cut) has tf = t0: the goal is the shot at once.
+
+    ``move``: a PSL movement word flown by its invariant (groundstation/moves.py; ``hold``
+    is the plain transition); a refused one raises :class:`~groundstation.moves.MoveError`.
     """
+    from groundstation.moves import SPHERE_MOVES, MoveError, invariant_of, plan_sphere_move
     if mode not in MODES:
         raise PlannerError(f"transition mode must be one of {', '.join(MODES)}, not {mode!r}")
     if turn not in (-1, 0, 1):
         raise PlannerError(f"turn must be -1, 0 or +1, not {turn!r}")
     poses = _poses(spec, world)
     orientation = camera_orientation(drone, camera, camera_pitch)
+    names = tuple(actors) if actors is not None else tuple(s.name for s in spec.subjects)
+    kind = invariant_of(move, camera) if move is not None and move.kind.value != "hold" else ""
+    if kind:
+        spec = replace(spec, transition=Cut.CONTINUOUS)  # a move is flown, never cut
+    if kind in ("pan", "tilt"):
+        return _plan_aim_move(spec, poses, drone, orientation, camera, t0, cfg, "framing", names, move)
     start, warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin)
+    plan = None
+    if kind in SPHERE_MOVES:
+        assert move is not None
+        if warnings:
+            raise MoveError(f"{move.kind.value}: {warnings[0]}: frame the subject first "
+                            f"('MS on A then {move.kind.value} ... to ...')")
+        plan = plan_sphere_move(move, spec, start, end_point(spec, place(spec, poses, camera)), camera, cfg)
+        plan = _within_limits(plan, start, poses, camera, cfg, arena, names)
+        spec, turn, mode = plan.spec, plan.turn, "framing"
+        warnings = list(plan.notes)
     pan_from = None
-    if warnings and cfg.start_reach > 1.0 and cfg.pan_in_s > 0.0 and start.manifold != "orbit":
+    if plan is None and warnings and cfg.start_reach > 1.0 and cfg.pan_in_s > 0.0 and start.manifold != "orbit":
         seen, seen_warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin,
                                       cfg.start_reach)
         if seen.manifold == start.manifold and not any("behind" in w or "order" in w for w in seen_warnings):
             pan_from = seen
     final = place(spec, poses, camera)
-    names = tuple(actors) if actors is not None else tuple(s.name for s in spec.subjects)
     draft = Transition(spec, mode, t0, t0 + 1.0, start, drone.position, orientation, final.position,
                        final.orientation, 0.0, cfg.ease, names, turn)
+    if plan is not None:
+        draft = replace(draft, move=plan.kind, move_said=plan.said, move_asked=plan.asked)
     if mode == "linear":
         allowed, _ = _allowed(final, end_point(spec, final), spec, poses, camera, arena, cfg, names, None)
         draft = replace(draft, end_position=allowed.position, end_orientation=allowed.orientation)

@@ -41,6 +41,7 @@ from groundstation.flightlog import FlightLog, encode_command, encode_goal, enco
 from groundstation.framing.camera import (Camera, Orientation, camera_pose, exact_two_target_orientation, in_frame,
                                          project, rollfree_aim)
 from groundstation.framing.placement import PlacementError, eye_point
+from groundstation.moves import MoveError
 from groundstation.psl import PSLError, parse
 from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
 from groundstation.casting import (Candidate, CastingError, CrewMember, Request, assign, conflicts, load_crew_config,
@@ -260,6 +261,8 @@ class DroneLoop:
         #: the director's spec of the sentence; ``spec`` is the member of its family flown
         #: among the other drones (groundstation/casting.py), the same when flying alone
         self.spec_asked: ShotSpec | None = None
+        #: the legs of a moving shot still to fly after the present transition (moves.Segment)
+        self.legs: tuple = ()
         self.transition: Any = None
         self.nav_state: Any = None
         self.hold_at: NavSetpoint | None = None
@@ -313,7 +316,7 @@ class DroneLoop:
         self.estimator = StateEstimator(self.control_config, pose)
         self.yaw_target = pose.heading
         self.hold_at = hover_setpoint(t, (pose.position[0], pose.position[1], height), pose.heading)
-        self.spec, self.transition, self.sentence = None, None, ""
+        self.spec, self.transition, self.sentence, self.legs = None, None, "", ()
         px4 = v.dialect.name == "px4"
         if not px4:
             await v.set_mode("GUIDED_NOGPS")
@@ -397,7 +400,7 @@ class DroneLoop:
         self.phase = "landing"
         await self.close_stream()
         await self.vehicle.land()
-        self.spec, self.transition = None, None
+        self.spec, self.transition, self.legs = None, None, ()
         return "landing"
 
     def hold(self, t: float, world: WorldState) -> str:
@@ -408,7 +411,7 @@ class DroneLoop:
             raise RuntimeError("position unknown")
         course = est.course if est is not None else pose.heading  # type: ignore[union-attr]
         self.hold_at = hover_setpoint(t, where, course)
-        self.spec, self.transition, self.sentence, self.spec_asked = None, None, "", None
+        self.spec, self.transition, self.sentence, self.spec_asked, self.legs = None, None, "", None, ()
         return f"holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
 
     async def direct(self, sentence: str, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
@@ -416,15 +419,32 @@ class DroneLoop:
         (and then nothing changes: the current shot keeps flying). Among other drones the
         crew's search runs off the event loop (:meth:`Runtime.place_crew`): the transition
         then starts from where the drone is when it is done."""
+        from groundstation.director import direct_all
+        from groundstation.moves import plan_legs, segments_of
         st = self.station
         shot = parse(sentence)
-        spec = direct(shot, st.config.framing, list(st.actor_names(world)))
+        specs = direct_all(shot, st.config.framing, list(st.actor_names(world)))
+        spec = specs[-1]
         pose = self.drone_pose(world)
         if pose is None:
             raise RuntimeError("no fresh mocap of the drone")
-        missing = [s.name for s in spec.subjects if s.name not in world.bodies or s.name in world.stale]
+        missing = sorted({s.name for sp in specs for s in sp.subjects if s.name not in world.bodies or s.name in world.stale})
         if missing:
             raise RuntimeError(f"no fresh mocap of {', '.join(missing)}")
+        legs = segments_of(shot, specs)
+        if len(legs) > 1 or legs[0].move is not None:
+            # a moving shot (groundstation/moves.py): every leg checked now, the first flown;
+            # flown as written (the crew planner does not move a camera move round its family)
+            planned = self._planned(t, world, *specs)
+            flights = plan_legs(legs, planned, pose, self.camera, t, st.planner_config, st.config.arena,
+                                mode=st.interpolation, camera_pitch=self._gimbal_pitch_now(),
+                                actors=tuple(st.actor_names(world)))
+            self.spec, self.transition, self.hold_at, self.hint = flights[0].spec, flights[0], None, None
+            self.legs = legs[1:]
+            self.spec_asked, self.sentence = spec, sentence
+            notes = tuple(dict.fromkeys(tuple(spec.warnings) + tuple(w for f in flights for w in f.warnings)))
+            self.warnings = notes
+            return sentence, notes
         planned = self._planned(t, world, spec)
         choice = await st.place_crew(t, world, self, spec, planned)
         if choice is not None and st.clock.now() != t:
@@ -435,6 +455,7 @@ class DroneLoop:
         flown = choice.spec if choice is not None else spec
         notes = tuple(spec.warnings) + ((choice.message,) if choice is not None and choice.message else ())
         self._fly(flown, t, world, pose, planned)
+        self.legs = ()
         self.spec_asked, self.sentence = spec, sentence
         self.warnings = notes
         return sentence, notes
@@ -461,8 +482,8 @@ class DroneLoop:
     def refly(self, t: float, world: WorldState, spec: ShotSpec, why: str, message: str, free: bool) -> None:
         """Fly another member of the sentence's family (the crew planner moved this drone)."""
         pose = self.drone_pose(world)
-        if pose is None or self.spec_asked is None:
-            return
+        if pose is None or self.spec_asked is None or self.legs or (self.transition is not None and self.transition.move):
+            return  # a camera move is flown as written
         self._fly(spec, t, world, pose, self._planned(t, world, self.spec_asked))
         self.warnings = tuple(self.spec_asked.warnings) + ((message,) if message else ())
         said = message or "back to the sentence's own placement"
@@ -683,6 +704,8 @@ class DroneLoop:
         self.progress = out.progress
         if out.warnings:
             self.warnings = tuple(out.warnings)
+        if self.legs and out.progress >= 1.0:
+            self._next_leg(t, world)
         if self.nav_state is None:
             est = self.estimator.state()
             self.nav_state = initial_state(est.position, est.velocity, t)
@@ -693,14 +716,38 @@ class DroneLoop:
         self.nav_state = nav.state
         return nav.setpoint, nav.accel, out.goal
 
-    def _planned(self, t: float, world: WorldState, spec: ShotSpec) -> WorldState:
-        """The world the planner frames (planner.as_planned): the shot's subjects facing
-        the heading the camera follows (rate-limited, planner.toml profile_rate_deg), every
-        actor predicted over the mocap's age, the control period and ``lead_s``."""
+    def _next_leg(self, t: float, world: WorldState) -> None:
+        """The next leg of a moving shot, from where the last one holds its shot; a move
+        the actors' poses no longer allow is refused now, said, and the last composition held."""
+        from groundstation.moves import plan_leg, said
+        st = self.station
+        leg, self.legs = self.legs[0], self.legs[1:]
+        prev = self.transition
+        pose = self.drone_pose(world)
+        try:
+            tr = plan_leg(prev, leg, self._planned(t, world, prev.spec, leg.spec), pose, self.camera, t,
+                          st.planner_config, st.config.arena, mode=st.interpolation,
+                          actors=tuple(st.actor_names(world)))
+        except Exception as exc:  # noqa: BLE001 - MoveError, PlannerError: the last composition holds
+            self.legs = ()
+            words = said(leg.move) if leg.move is not None else "the next composition"
+            st.event(self.name, "warning", f"{words}: refused now ({exc}); holding the last composition")
+            return
+        self.transition, self.spec, self.hint = tr, tr.spec, None
+        if tr.warnings:
+            self.warnings = tuple(tr.warnings)
+        st.event(self.name, "info", f"{tr.move_said or 'on'} to {tr.spec.size.value} on "
+                 f"{' and '.join(s.name for s in tr.spec.subjects)} ({tr.tf - tr.t0:.1f} s)")
+
+    def _planned(self, t: float, world: WorldState, spec: ShotSpec, *more: ShotSpec) -> WorldState:
+        """The world the planner frames (planner.as_planned): the shot's subjects (and
+        ``more`` shots') facing the heading the camera follows (rate-limited, planner.toml
+        profile_rate_deg), every actor predicted over the mocap's age, the control period
+        and ``lead_s``."""
         from groundstation.planner import as_planned, follow_heading
         cfg = self.station.planner_config
         heads = {}
-        for s in spec.subjects:
+        for s in {x.name: x for sp in (spec, *more) for x in sp.subjects}.values():
             pose = world.bodies.get(s.name)
             if pose is not None:
                 self.followed[s.name] = follow_heading(self.followed.get(s.name), t, pose.heading, cfg)
@@ -1290,7 +1337,7 @@ class Runtime:
             return self._reply(False, str(exc), target, text)
         try:
             message, warnings = await self._run_command(cmd)
-        except (PSLError, DirectorError, PlacementError, ConfigError, CastingError) as exc:
+        except (PSLError, DirectorError, PlacementError, ConfigError, CastingError, MoveError) as exc:
             return self._reply(False, str(exc), getattr(cmd, "drone", target), text)
         except Exception as exc:  # noqa: BLE001 - a refused command is a reply, never a crash
             return self._reply(False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, RuntimeError)
@@ -1519,6 +1566,7 @@ class Runtime:
                 "screen": {k: list(v) for k, v in tel.screen.items()},
                 "target_screen": {k: list(v) for k, v in tel.target_screen.items()}, "safety": tel.safety, "mode": tel.mode,
                 "armed": tel.armed, "battery": tel.battery, "shot": tel.shot, "progress": tel.shot_progress,
+                "move": d.transition.move_said if d.transition is not None and d.transition.move else None,
                 "lateness": d.stats.lateness[-1] if d.stats.lateness else 0.0})
         if self.crew_link is not None:
             self.publish_crew(d, tel.t, world, pose, setpoint)
