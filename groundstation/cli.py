@@ -206,6 +206,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser("edit", help="the programme's cut list of a flight log as OpenTimelineIO and a CMX 3600 EDL",
                        description="The cuts of a flight log's programme, for an NLE: .otio and .edl.")
     _delegate(p, "groundstation.cutlist", command == "edit")
+    p = sub.add_parser("traj", help="predefined camera trajectories: extract a take from a flight log",
+                       description="Camera trajectories (docs/trajectory.md).")
+    _delegate(p, "groundstation.trajectory", command == "traj")
     mocap = sub.add_parser("mocap", help="motion capture: record, replay, bridge, serve")
     msub = mocap.add_subparsers(dest="mocap_command", required=True)
     from groundstation.mocap import cli as mocap_cli

@@ -92,6 +92,8 @@ CONTROLS: dict[str, tuple[str, str]] = {
     "cut": ("cut to DRONE", "put DRONE's shot on air (refused with the editing rule it breaks)"),
     "air": ("air", "what is on air, since when, and the cuts so far"),
     "auto": ("auto on|off", "the editor cuts between the drones' shots by itself (on) or not"),
+    "traj": ("traj load NAME FILE | traj fly NAME | traj list",
+             "load a predefined camera trajectory (docs/trajectory.md), fly it, list those loaded"),
     "status": ("status", "the drone's full status line"),
     "help": ("help [WORD]", "this text, or one command's"),
     "script": ("script FILE | script stop", "run a script of commands and sentences (or stop it)"),
@@ -170,6 +172,15 @@ def parse_line(line: str, drones: Sequence[str], default_drone: str) -> Operator
         if rest.lower() not in ("on", "off"):
             raise OperatorError(f"auto: say 'auto on' or 'auto off', got {rest!r}")
         return Control(drone, name, (rest.lower(),))
+    if name == "traj":
+        verb, _, more = rest.partition(" ")
+        args = more.split()
+        verb = verb.lower()
+        if verb == "load" and len(args) >= 2:
+            return Control(drone, name, ("load", args[0], more.strip()[len(args[0]):].strip()))
+        if verb == "fly" and len(args) == 1 or verb == "list" and not args:
+            return Control(drone, name, (verb, *args))
+        raise OperatorError(f"traj: say 'traj load NAME FILE', 'traj fly NAME' or 'traj list', got {text!r}")
     if name not in CONTROLS or (name == "hold" and rest):
         return _sentence(drone, text, word)
     if name in _NO_ARGS or name == "hold":

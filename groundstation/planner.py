@@ -727,6 +727,10 @@ class Transition:
     move: str = ""
     move_said: str = ""
     move_asked: float = 0.0
+    #: a predefined trajectory flown (groundstation/trajectory.py: plan_flight), after an
+    #: approach of ``approach_s`` (s) to its first keyframe
+    trajectory: object = None
+    approach_s: float = 0.0
 
     def progress(self, t: float) -> float:
         """Clamped (t - t0) / (tf - t0): 0 before the start, 1 from tf on."""
@@ -780,6 +784,9 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
           extra: Mapping[str, float] | None = None) -> tuple[Placement, FramingPoint, float, list[str]]:
     if tr.move in ("pan", "tilt"):
         return _aim_tick(tr, poses, t, camera, cfg, arena, extra)
+    if tr.trajectory is not None:
+        from groundstation.trajectory import flight_tick
+        return flight_tick(tr, poses, t, camera, cfg, arena, hint, extra)
     if tr.start.manifold == "orbit":
         hint = None  # an orbit's placements are on the other side of the pair: no hint for its torus
     final = place(tr.spec, poses, camera, hint)

@@ -42,6 +42,7 @@ from groundstation.framing.camera import (Camera, Orientation, camera_pose, exac
                                          project, rollfree_aim)
 from groundstation.framing.placement import PlacementError, eye_point
 from groundstation.moves import MoveError
+from groundstation.trajectory import TrajectoryError
 from groundstation.psl import PSLError, parse
 from groundstation.telemetry import CameraView, Reply, Scene, Telemetry
 from groundstation.casting import (Candidate, CastingError, CrewMember, Request, assign, conflicts, load_crew_config,
@@ -460,6 +461,24 @@ class DroneLoop:
         self.warnings = notes
         return sentence, notes
 
+    def fly_trajectory(self, name: str, traj: Any, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
+        """Fly a predefined trajectory (groundstation/trajectory.py) from where the drone is:
+        to its first keyframe, then its keyframes re-solved on the actors; its last one held.
+        Raises (the current shot flies on) when a subject has no fresh mocap."""
+        from groundstation.trajectory import base_spec, plan_flight
+        st = self.station
+        pose = self.drone_pose(world)
+        if pose is None:
+            raise RuntimeError("no fresh mocap of the drone")
+        spec = base_spec(traj)
+        tr = plan_flight(traj, self._planned(t, world, spec), pose, self.camera, t, st.planner_config, st.config.arena,
+                         camera_pitch=self._gimbal_pitch_now(), actors=tuple(st.actor_names(world)))
+        self.spec, self.transition, self.hold_at, self.hint, self.legs = tr.spec, tr, None, None, ()
+        self.spec_asked, self.sentence = tr.spec, f"traj fly {name}"
+        self.warnings = tr.warnings
+        joins = f", joining them over {tr.approach_s:.1f} s" if tr.approach_s > 0 else ""
+        return f"flying {name}: {traj.duration:g} s of keyframes{joins}", tr.warnings
+
     def _fly(self, spec: ShotSpec, t: float, world: WorldState, pose: Pose, planned: WorldState) -> None:
         """Plan the transition from where the drone is to ``spec`` and fly it."""
         from groundstation.planner import plan_transition
@@ -482,8 +501,9 @@ class DroneLoop:
     def refly(self, t: float, world: WorldState, spec: ShotSpec, why: str, message: str, free: bool) -> None:
         """Fly another member of the sentence's family (the crew planner moved this drone)."""
         pose = self.drone_pose(world)
-        if pose is None or self.spec_asked is None or self.legs or (self.transition is not None and self.transition.move):
-            return  # a camera move is flown as written
+        tr = self.transition
+        if pose is None or self.spec_asked is None or self.legs or (tr is not None and (tr.move or tr.trajectory)):
+            return  # a camera move, a trajectory, is flown as written
         self._fly(spec, t, world, pose, self._planned(t, world, self.spec_asked))
         self.warnings = tuple(self.spec_asked.warnings) + ((message,) if message else ())
         said = message or "back to the sentence's own placement"
@@ -734,6 +754,7 @@ class DroneLoop:
             st.event(self.name, "warning", f"{words}: refused now ({exc}); holding the last composition")
             return
         self.transition, self.spec, self.hint = tr, tr.spec, None
+        self.progress = tr.progress(t)
         if tr.warnings:
             self.warnings = tuple(tr.warnings)
         st.event(self.name, "info", f"{tr.move_said or 'on'} to {tr.spec.size.value} on "
@@ -831,7 +852,8 @@ class DroneLoop:
                 targets = {n: tuple(point.screen_of(n)) for n in point.subjects}
             else:
                 targets = {s.name: tuple(s.screen) for s in self.spec.subjects}
-            want = look_at(self.camera, pose.position, world.bodies, targets)  # once: gimbal and aim error
+            # once: gimbal and aim error (none without subjects: a world-space trajectory's own pitch)
+            want = look_at(self.camera, pose.position, world.bodies, targets) if targets else None
             if not self.camera.mount.is_fixed:
                 self._point_gimbal(t, pose, want, goal_now)
             position, orientation = self._camera_now(pose, status, goal_now)
@@ -929,6 +951,8 @@ class Runtime:
         self.editor_config = load_editor_config(config_dir)
         #: the programme: the drone on air, the cuts (groundstation/editor.py)
         self.programme = Programme()
+        #: predefined camera trajectories by name (``traj load NAME FILE``)
+        self.trajectories: dict[str, Any] = {}
         self._edited_at = -math.inf  # station s: the automatic editor last looked
         self._overdue_said = -math.inf  # the on-air shot (its since) said to be overdue
         self.log_path = Path(log_path) if log_path else None
@@ -1337,7 +1361,7 @@ class Runtime:
             return self._reply(False, str(exc), target, text)
         try:
             message, warnings = await self._run_command(cmd)
-        except (PSLError, DirectorError, PlacementError, ConfigError, CastingError, MoveError) as exc:
+        except (PSLError, DirectorError, PlacementError, ConfigError, CastingError, MoveError, TrajectoryError) as exc:
             return self._reply(False, str(exc), getattr(cmd, "drone", target), text)
         except Exception as exc:  # noqa: BLE001 - a refused command is a reply, never a crash
             return self._reply(False, f"{type(exc).__name__}: {exc}" if not isinstance(exc, RuntimeError)
@@ -1356,6 +1380,31 @@ class Runtime:
         if not ok:
             self.event(drone, "warning", f"refused: {line!r}: {message}", log_it=False)
         return r
+
+    async def _traj(self, cmd: Any, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
+        """``traj load NAME FILE``, ``traj fly NAME``, ``traj list`` (groundstation/trajectory.py)."""
+        from groundstation.trajectory import load_trajectory
+        verb, *rest = cmd.args
+        if verb == "list":
+            if not self.trajectories:
+                return "no trajectory loaded (traj load NAME FILE)", ()
+            return "; ".join(f"{n}: {len(tr.keyframes)} keyframes, {tr.duration:g} s, {tr.space} space"
+                             + (f" on {', '.join(tr.subjects)}" if tr.subjects else "")
+                             for n, tr in sorted(self.trajectories.items())), ()
+        if verb == "load":
+            name, path = rest
+            traj = load_trajectory(path, self.config.framing, self.actor_names(world))
+            self.trajectories[name] = traj
+            return (f"trajectory {name}: {len(traj.keyframes)} keyframes over {traj.duration:g} s in {traj.space} "
+                    f"space" + (f" on {', '.join(traj.subjects)}" if traj.subjects else "")), ()
+        (name,) = rest
+        if name not in self.trajectories:
+            raise RuntimeError(f"traj fly: no trajectory {name!r} (loaded: {', '.join(sorted(self.trajectories)) or 'none'}; "
+                               "traj load NAME FILE)")
+        d = self.drone_loops[cmd.drone]
+        if d.phase != "flying":
+            raise RuntimeError("not flying: take off first")
+        return d.fly_trajectory(name, self.trajectories[name], t, world)
 
     async def _run_command(self, cmd: Any) -> tuple[str, tuple[str, ...]]:
         from groundstation.operator import Cast, Control, Psl
@@ -1386,6 +1435,8 @@ class Runtime:
             self._edited_at = -math.inf
             self.event(None, "info", f"automatic editor {'on' if on else 'off'}")
             return f"auto {'on' if on else 'off'}: " + self._air(t), ()
+        if name == "traj":
+            return await self._traj(cmd, t, world)
         if name == "cut":
             message = self._cut_command(args[0], t, world)
             self._cast_to = args[0]  # the reply is the drone put on air's
@@ -1555,9 +1606,14 @@ class Runtime:
                 setpoint: NavSetpoint | None, goal: Any, command: AttitudeCommand | None) -> None:
         if self.flightlog is not None:
             actors = {n: list(eye_point(world.bodies[n])) for n in self.actor_names(world) if n in world.bodies}
+            headings = {n: world.bodies[n].heading for n in actors}
             self.flightlog.append({
                 "kind": "tick", "t": tel.t, "drone": d.name, "phase": d.phase, "pose": encode_pose(pose),
-                "actors": actors, "setpoint": encode_setpoint(setpoint), "goal": encode_goal(goal),
+                "actors": actors, "headings": headings,
+                # the headings this drone's planner frames its subjects by (planner.follow_heading)
+                "followed": {x.name: d.followed[x.name].heading for x in (d.spec.subjects if d.spec else ())
+                             if x.name in d.followed},
+                "setpoint": encode_setpoint(setpoint), "goal": encode_goal(goal),
                 "command": encode_command(command), "framing_error": tel.framing_error, "in_frame": tel.in_frame,
                 "aim_error_deg": tel.aim_error_deg, "plan_framing_error": tel.plan_framing_error,
                 "camera": None if d.camera_seen is None or tel.framing_error is None else {
