@@ -532,6 +532,10 @@ def _completer(station: Station):
                 options = ["confirm"]
             elif words[0].lower() == "auto" and len(words) == 1:
                 options = ["on", "off"]
+            elif words[0].lower() == "traj" and len(words) == 1:
+                options = ["load", "fly", "list"]
+            elif words[0].lower() == "traj" and len(words) == 2 and words[1].lower() == "fly":
+                options = sorted(getattr(station, "trajectories", {}))
             elif words[0].lower() == "cut" and len(words) == 1:
                 options = ["to"]
             elif words[0].lower() == "cut" and len(words) == 2:

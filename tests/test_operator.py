@@ -167,7 +167,8 @@ def test_help_lists_every_command_and_the_grammar_vocabulary():
 def test_completion_words():
     st = RecordingStation()
     assert {"arm", "takeoff", "D1:", "D2:", "MS", "cut"} <= set(completions(st, ""))
-    assert completions(st, "t") == ["takeoff", "then", "tilt", "to", "track"]
+    assert completions(st, "t") == ["takeoff", "traj", "then", "tilt", "to", "track"]
+    assert completions(st, "traj ") == ["load", "fly", "list"]
     assert set(completions(st, "MS on ")) >= {"A", "B", "front", "screenleft"}
     assert completions(st, "MS on A 34") == ["34backleft", "34backright", "34left", "34right"]
     assert completions(st, "drone ") == ["D1", "D2"]
