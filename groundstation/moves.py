@@ -264,7 +264,7 @@ def plan_sphere_move(move: Movement, spec: ShotSpec, start: "FramingPoint", end:
     else:  # pragma: no cover - callers pass sphere moves only
         raise MoveError(f"{words}: not a sphere move")
     dropped = [name for name, differs in kept if differs]
-    if any(abs(a - b) > 0.02 for a, b in zip(start.screen[0], end.screen[0])):
+    if any(abs(a - b) > 0.02 for a, b in zip(point.screen[0], end.screen[0])) and point.screen == start.screen:
         dropped.append("screen position")
     if dropped:
         notes.append(f"{words}: a {kind} keeps the start's {' and '.join(dropped)}: the end composition's "

@@ -218,7 +218,7 @@ def test_gimbal_moves_keep_their_invariants(flights):
     out, ticks = flights["gimbal"]
     legs = _legs(ticks)
     assert set(legs) == {"dolly in", "track right", "crane up", "pan left", "tilt up", "zoom out"}, set(legs)
-    figures = {}
+    figures: dict = {}
     for move in ("pan left", "tilt up"):
         drift, yaw, want_yaw, pitch, want_pitch = _aim_move(legs[move], "gimbal")
         figures[move] = (drift, yaw, want_yaw, pitch, want_pitch)
@@ -265,6 +265,15 @@ def test_fixed_camera_moves_and_a_refused_tilt(flights):
     assert abs(rise - HIGH_STEP) <= 2.0, rise
     got = _dist(legs["zoom out"][-1], "A") / _dist(legs["zoom out"][0], "A")
     assert abs(got / (FRAMED["LS"] / FRAMED["FS"]) - 1.0) <= 0.05, got
+    figures = {"pan left": (drift, yaw, want_yaw), "crane up": (rise,), "zoom out": (got,)}
+    for move in ("dolly in", "track right", "crane up", "zoom out"):
+        rs = legs[move]
+        start = np.array(rs[0]["screen"]["A"])
+        figures[move] = figures.get(move, ()) + (max(abs(_dist(r, "A") / _dist(rs[0], "A") - 1.0) for r in rs) if move != "dolly in"
+                          else _dist(rs[-1], "A") / _dist(rs[0], "A"),
+                          max(float(np.linalg.norm(np.array(r["screen"]["A"]) - start)) for r in rs))
+    crane = next(o for o in out["replies"] if o["line"].startswith("crane up"))
+    print("fixed moves:", {k: tuple(round(float(x), 4) for x in v) for k, v in figures.items()}, crane["warnings"])
     refused = [o for o in out["replies"] if o["line"].startswith("tilt up")]
     assert refused and not refused[0]["ok"] and "fixed to the body" in refused[0]["message"], refused
     t = next(r["t"] for r in ticks if r["move"] == "pan left")
