@@ -44,6 +44,8 @@ from groundstation.framing import vec
 from groundstation.framing.camera import Camera, Orientation
 from groundstation.types import Movement, MovementKind, Pose, Shot, ShotSpec, SubjectSpec, WorldState
 
+from groundstation.planner import turned
+
 if TYPE_CHECKING:
     from groundstation.config import ArenaConfig
     from groundstation.planner import FramingPoint, PlannerConfig, Transition
@@ -135,18 +137,8 @@ def _deg(a: float) -> str:
     return f"{math.degrees(a):.0f} deg"
 
 
-def _turned(a0: float, a1: float, turn: int) -> float:
-    d = vec.wrap(a1 - a0)
-    if turn > 0 and d < 0.0:
-        d += 2.0 * math.pi
-    elif turn < 0 and d > 0.0:
-        d -= 2.0 * math.pi
-    return d
-
-
 def plan_aim_move(move: Movement, spec: ShotSpec, position: tuple[float, float, float], start: Orientation,
-                  end: Orientation, residual: float, framed: Mapping[str, float], camera: Camera,
-                  cfg: "PlannerConfig") -> MovePlan:
+                  end: Orientation, residual: float, framed: Mapping[str, float], camera: Camera) -> MovePlan:
     """A pan or tilt from ``start`` (the camera's orientation at the move's start) to
     ``end`` (the aim at the end composition from ``position``). ``residual``: how far
     (screen units) that aim leaves the end composition's subjects from their screen
@@ -166,7 +158,7 @@ def plan_aim_move(move: Movement, spec: ShotSpec, position: tuple[float, float, 
         notes.append(f"{said(move)}: from where the camera stands the end composition's screen positions "
                      f"cannot all hold (off by {residual:.2f}): the {kind} ends on the nearest aim")
     turn = {"left": 1, "right": -1}.get(move.direction or "", 0) if kind == "pan" else 0
-    sweep_yaw = _turned(start.yaw, end.yaw, turn)
+    sweep_yaw = turned(start.yaw, end.yaw, turn)
     sweep_pitch = end.pitch - start.pitch
     if kind == "tilt" and move.direction in ("up", "down"):
         if (move.direction == "up") != (sweep_pitch > 0.0) and abs(sweep_pitch) > math.radians(0.5):
@@ -198,9 +190,6 @@ def plan_sphere_move(move: Movement, spec: ShotSpec, start: "FramingPoint", end:
                         f"{'changes the distance' if kind == 'dolly' else 'moves the camera'}: a two-shot's "
                         "camera is fixed by its two screen positions (the torus); say it without the "
                         "movement word (a framing-space transition) or frame one subject")
-    if start.subjects[0] != spec.subjects[0].name:
-        raise MoveError(f"{words}: a {kind} keeps its subject: the camera frames {start.subjects[0]!r}, the end "
-                        f"composition {spec.subjects[0].name!r} (pan to change the subject)")
     notes = []
     if move.kind is MovementKind.ZOOM:
         notes.append(f"{words}: the camera has no zoom: flown as a dolly {'in' if end.framed_height < start.framed_height else 'out'} "
@@ -225,7 +214,7 @@ def plan_sphere_move(move: Movement, spec: ShotSpec, start: "FramingPoint", end:
             target = end.profile
         else:
             target = start.profile + turn * math.radians(cfg.track_step_deg)
-        sweep = _turned(start.profile, target, turn)
+        sweep = turned(start.profile, target, turn)
         if abs(sweep) < math.radians(1.0):
             raise MoveError(f"{words}: the end composition's profile is the start's: nothing to track (give a "
                             "profile, e.g. 'track left to MS on A 34left', or a direction)")
@@ -306,11 +295,20 @@ def segments_of(shot: Shot, specs: tuple[ShotSpec, ...]) -> tuple[Segment, ...]:
 
 def plan_leg(prev: "Transition | None", leg: Segment, world: WorldState, drone: Pose, camera: Camera, t: float,
              cfg: "PlannerConfig", arena: "ArenaConfig", *, mode: str = "framing",
-             camera_pitch: float | None = None, actors: tuple[str, ...] | None = None) -> "Transition":
+             camera_pitch: float | None = None, actors: tuple[str, ...] | None = None,
+             framing: tuple[str, ...] = ()) -> "Transition":
     """The transition of ``leg`` at ``t`` (s): from where the drone is (``drone``, the
     gimbal's ``camera_pitch``) for the first leg, from where ``prev`` holds its shot for
-    the next ones (so each move starts on the composition the sentence gave it)."""
+    the next ones (so each move starts on the composition the sentence gave it).
+    ``framing``: the subjects the camera frames before the first leg (a dolly, track or
+    crane keeps its subject)."""
     from groundstation.planner import held_end, plan_transition
+    before = tuple(s.name for s in prev.spec.subjects) if prev is not None else framing
+    wanted = tuple(s.name for s in leg.spec.subjects)
+    if leg.move is not None and invariant_of(leg.move, camera) in SPHERE_MOVES and before and \
+            set(before) != set(wanted):
+        raise MoveError(f"{said(leg.move)}: a {invariant_of(leg.move, camera)} keeps its subject: the camera frames "
+                        f"{' and '.join(before)}, the end composition {' and '.join(wanted)} (pan to change the subject)")
     if prev is not None:
         placement, _ = held_end(prev, world, t, camera, cfg, arena)
         drone = Pose.from_heading(t, placement.position, placement.orientation.yaw)
@@ -325,7 +323,7 @@ def plan_legs(legs: tuple[Segment, ...], world: WorldState, drone: Pose, camera:
     end: the check a moving shot passes before it flies (a refused move raises
     :class:`MoveError` naming the move), and the first leg to fly."""
     out: list = []
-    for i, leg in enumerate(legs):
+    for leg in legs:
         try:
             out.append(plan_leg(out[-1] if out else None, leg, world, drone, camera, t, cfg, arena, **kw))
         except MoveError as exc:

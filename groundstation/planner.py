@@ -236,7 +236,7 @@ class FramingPoint:
         return self.screen[self.subjects.index(name)]
 
 
-def _turned(a0: float, a1: float, turn: int) -> float:
+def turned(a0: float, a1: float, turn: int) -> float:
     """The angle from a0 to a1 (rad): the short way (turn 0), CCW (+1) or CW (-1)."""
     d = vec.wrap(a1 - a0)
     if turn > 0 and d < 0.0:
@@ -247,18 +247,18 @@ def _turned(a0: float, a1: float, turn: int) -> float:
 
 
 def blend(p0: FramingPoint, pf: FramingPoint, w: float, turn: int = 0) -> FramingPoint:
-    """(1 - w) P0 + w Pf for every property; angles by :func:`_turned`, size in log."""
+    """(1 - w) P0 + w Pf for every property; angles by :func:`turned`, size in log."""
     screen = tuple(((1.0 - w) * a[0] + w * b[0], (1.0 - w) * a[1] + w * b[1])
                    for a, b in zip(p0.screen, pf.screen))
     if pf.pair is None:
-        profile = p0.profile + w * _turned(p0.profile, pf.profile, turn)
+        profile = p0.profile + w * turned(p0.profile, pf.profile, turn)
         vertical = (1.0 - w) * p0.vertical + w * pf.vertical
     else:
         profile = (1.0 - w) * p0.profile + w * pf.profile
-        vertical = p0.vertical + w * _turned(p0.vertical, pf.vertical, 0)
+        vertical = p0.vertical + w * turned(p0.vertical, pf.vertical, 0)
     height = math.exp((1.0 - w) * math.log(p0.framed_height) + w * math.log(pf.framed_height))
     if p0.distance is not None and pf.distance is not None:  # orbit: every coordinate an angle
-        profile = p0.profile + w * _turned(p0.profile, pf.profile, turn)
+        profile = p0.profile + w * turned(p0.profile, pf.profile, turn)
         vertical = (1.0 - w) * p0.vertical + w * pf.vertical
         distance = math.exp((1.0 - w) * math.log(p0.distance) + w * math.log(pf.distance))
         return FramingPoint(pf.subjects, screen, vec.wrap(profile), vertical, height, pf.pair, w, distance)
@@ -768,7 +768,7 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
     """The baseline: world position and yaw/pitch straight from the start pose to the end."""
     p = _lerp(tr.start_position, tr.end_position, w)
     o0, o1 = tr.start_orientation, tr.end_orientation
-    o = Orientation(vec.wrap(o0.yaw + w * _turned(o0.yaw, o1.yaw, 0)),
+    o = Orientation(vec.wrap(o0.yaw + w * turned(o0.yaw, o1.yaw, 0)),
                     camera.mount.clamp_pitch(o0.pitch + w * (o1.pitch - o0.pitch)), 0.0)
     radius = arena.actor_radius + cfg.clearance_margin
     safe = clear_position(p, poses, set(tr.actors) | set(point.subjects), radius, arena)
@@ -844,7 +844,7 @@ def _aim_tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camer
                         f"steps out of the way to ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f})")
     end = _aim(camera, position, stub.subjects, stub.screen, poses)
     o0 = tr.start_orientation
-    yaw = vec.wrap(o0.yaw + w * _turned(o0.yaw, end.yaw, tr.turn))
+    yaw = vec.wrap(o0.yaw + w * turned(o0.yaw, end.yaw, tr.turn))
     pitch = camera.mount.clamp_pitch(o0.pitch + w * (end.pitch - o0.pitch))
     placement, point = _aimed(stub, position, Orientation(yaw, pitch, 0.0), poses, camera)
     return placement, point, s, warnings
@@ -859,7 +859,7 @@ def _plan_aim_move(spec: ShotSpec, poses: Mapping[str, Pose], drone: Pose, orien
     end = _aim(camera, drone.position, stub.subjects, stub.screen, poses)
     held, _ = _aimed(stub, drone.position, end, poses, camera)
     framed = {n: camera.framed_height(d) for n, d in held.depth.items() if d > 0.0}
-    plan = plan_aim_move(move, spec, drone.position, orientation, end, held.residual, framed, camera, cfg)
+    plan = plan_aim_move(move, spec, drone.position, orientation, end, held.residual, framed, camera)
     _, start = _aimed(_aim_stub(spec, 0.0), drone.position, orientation, poses, camera)
     if spec.duration_s is not None:
         duration = spec.duration_s

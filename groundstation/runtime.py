@@ -439,7 +439,8 @@ class DroneLoop:
             planned = self._planned(t, world, *specs)
             flights = plan_legs(legs, planned, pose, self.camera, t, st.planner_config, st.config.arena,
                                 mode=st.interpolation, camera_pitch=self._gimbal_pitch_now(),
-                                actors=tuple(st.actor_names(world)))
+                                actors=tuple(st.actor_names(world)),
+                                framing=tuple(s.name for s in self.spec.subjects) if self.spec is not None else ())
             self.spec, self.transition, self.hold_at, self.hint = flights[0].spec, flights[0], None, None
             self.legs = legs[1:]
             self.spec_asked, self.sentence = spec, sentence

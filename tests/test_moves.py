@@ -74,6 +74,21 @@ def test_a_move_whose_invariant_cannot_hold_is_refused_with_the_reason(sentence,
         _plan(sentence, "fixed" if "tilt" in sentence else "gimbal")
 
 
+def test_a_sphere_move_keeps_its_subject_and_names_its_column():
+    from groundstation.moves import plan_legs
+    cam = CONFIG.cameras["gimbal"]
+    s = "FS on A front dolly in to MS on B"
+    legs = segments_of(parse(s), direct_all(parse(s), CONFIG.framing, ["A", "B"]))
+    drone = Pose.from_heading(0.0, (0.0, -1.0, 1.6), math.pi / 2)
+    with pytest.raises(MoveError, match=r"^column 15: dolly in: a dolly keeps its subject: the camera frames A, "
+                                        r"the end composition B \(pan to change the subject\)"):
+        plan_legs(legs, WORLD, drone, cam, 0.0, PLANNER, CONFIG.arena, actors=("A", "B"))
+    s = "track left to FS on B"  # from the shot flying now, which frames A
+    legs = segments_of(parse(s), direct_all(parse(s), CONFIG.framing, ["A", "B"]))
+    with pytest.raises(MoveError, match="keeps its subject"):
+        plan_legs(legs, WORLD, drone, cam, 0.0, PLANNER, CONFIG.arena, framing=("A",))
+
+
 def test_the_words_directions():
     # A faces -y; the camera in front of it is on its -y side. Tracking to the camera's
     # right circles A counter-clockwise seen from above: its profile grows (34left = +45).
