@@ -463,9 +463,9 @@ class DroneLoop:
         return sentence, notes
 
     def fly_trajectory(self, name: str, traj: Any, t: float, world: WorldState) -> tuple[str, tuple[str, ...]]:
-        """Fly a predefined trajectory (groundstation/trajectory.py) from where the drone is:
-        to its first keyframe, then its keyframes re-solved on the actors; its last one held.
-        Raises (the current shot flies on) when a subject has no fresh mocap."""
+        """Fly a predefined trajectory (groundstation/trajectory.py): its keyframes' clock from
+        now, the drone joining them from where it is, each re-solved on the actors, the last
+        one held. Raises (the current shot flies on) when a subject has no fresh mocap."""
         from groundstation.trajectory import base_spec, plan_flight
         st = self.station
         pose = self.drone_pose(world)
