@@ -593,6 +593,13 @@ class Vehicle:
         except CommandError as exc:
             log.warning("system %d: no gimbal attitude telemetry: %s", self.sysid, exc)
 
+    async def set_zoom(self, zoom: float, zoom_max: float) -> None:
+        """A zoom lens to ``zoom`` (1..``zoom_max``: focal length over the widest) as
+        MAV_CMD_SET_CAMERA_ZOOM (531), ZOOM_TYPE_RANGE: the percentage of the lens's range."""
+        percent = 0.0 if zoom_max <= 1.0 else 100.0 * (zoom - 1.0) / (zoom_max - 1.0)
+        await self.command_long(mavlink.MAV_CMD_SET_CAMERA_ZOOM, float(mavlink.ZOOM_TYPE_RANGE),
+                                max(0.0, min(100.0, percent)), target_component=self.camera_compid or self.compid)
+
     async def start_recording(self) -> None:
         """VIDEO_START_CAPTURE (2500) on the camera component (or the autopilot)."""
         await self.command_long(mavlink.MAV_CMD_VIDEO_START_CAPTURE, 0, 0,

@@ -247,7 +247,10 @@ def camera_from_table(table: Mapping, where: str) -> Camera:
                       **limits)
     else:
         raise ConfigError(f"{where}.mount: must be 'fixed' or 'gimbal', got {kind!r}")
-    return Camera(math.radians(hfov), aspect, mount)
+    zoom_max = _number(table.get("zoom_max", 1.0), f"{where}.zoom_max")
+    if zoom_max < 1.0:
+        raise ConfigError(f"{where}.zoom_max: a lens's longest focal length over its widest, at least 1, got {zoom_max}")
+    return Camera(math.radians(hfov), aspect, mount, zoom_max)
 
 
 def _cameras(raw: Mapping) -> tuple[dict[str, Camera], str]:

@@ -89,7 +89,7 @@ def invariant_of(move: Movement, camera: Camera) -> str:
     a zoom is a dolly, ``dolly left|right`` a track."""
     kind = move.kind.value
     if kind == "zoom":
-        return "dolly"
+        return "zoom" if camera.zoom_max > 1.0 else "dolly"
     if kind == "dolly" and move.direction in ("left", "right"):
         return "track"
     return kind
@@ -177,6 +177,41 @@ def plan_aim_move(move: Movement, spec: ShotSpec, position: tuple[float, float, 
             notes.append(f"{said(move)}: the camera stays where it is, so {name!r} is framed {height:.2f} m high "
                          f"(the {spec.size.value} asks {spec.framed_height:.2f} m)")
     return MovePlan("pan" if kind == "pan" else "tilt", said(move), spec, None, turn, asked, tuple(notes))
+
+
+#: s a zoom without a duration takes per doubling (or halving) of the focal length
+ZOOM_DOUBLING_S = 2.0
+
+
+def plan_zoom(move: Movement, spec: ShotSpec, start: "FramingPoint", end: "FramingPoint", camera: Camera,
+              position: tuple[float, float, float]) -> MovePlan:
+    """A zoom of a zoom lens (camera.toml ``zoom_max``): the camera stays where it stands,
+    the subject keeps its screen position (the aim follows it), the focal length goes from
+    the lens's present ``camera.zoom`` to what frames the subject at the end composition's
+    size from there: ``asked`` is the end zoom over the start's."""
+    words = said(move)
+    if len(spec.subjects) != 1 or start.pair is not None:
+        raise MoveError(f"{words}: a zoom keeps one subject's screen position: frame one subject")
+    z0 = camera.zoom
+    want = z0 * start.framed_height / end.framed_height
+    z1 = min(camera.zoom_max, max(1.0, want))
+    notes = []
+    if abs(z1 - want) > 1e-9 * want:
+        notes.append(f"{words}: the lens stops at {z1:.2f}x (it zooms 1..{camera.zoom_max:g}x): "
+                     f"{start.subjects[0]!r} framed {start.framed_height * z0 / z1:.2f} m high instead of "
+                     f"{end.framed_height:.2f} m")
+    if abs(math.log(z1 / z0)) < math.log(1.02):
+        raise MoveError(f"{words}: the lens is at {z0:.2f}x and the end composition needs {want:.2f}x "
+                        f"(it zooms 1..{camera.zoom_max:g}x): nothing to zoom")
+    if move.direction in ("in", "out") and (move.direction == "in") != (z1 > z0):
+        raise MoveError(f"{words}: the end composition is {'tighter' if z1 > z0 else 'wider'} than the frame now "
+                        f"({start.framed_height:.2f} -> {end.framed_height:.2f} m framed): "
+                        f"'zoom {'in' if z1 > z0 else 'out'}'")
+    if any(abs(a - b) > 0.02 for a, b in zip(start.screen[0], end.screen[0])):
+        notes.append(f"{words}: a zoom keeps the start's screen position: the end composition's screen "
+                     "position not flown")
+    return MovePlan("zoom", words, spec, replace(start, framed_height=start.framed_height * z0 / z1), 0, z1 / z0,
+                    tuple(notes))
 
 
 def plan_sphere_move(move: Movement, spec: ShotSpec, start: "FramingPoint", end: "FramingPoint",

@@ -225,6 +225,8 @@ class FramingPoint:
     pair: tuple[str, str] | None = None
     weight: float = 1.0
     distance: float | None = None
+    #: a zoom lens's zoom factor the point asks for (a zoom move); None: as it is
+    zoom: float | None = None
 
     @property
     def manifold(self) -> str:
@@ -731,6 +733,9 @@ class Transition:
     #: approach of ``approach_s`` (s) to its first keyframe
     trajectory: object = None
     approach_s: float = 0.0
+    #: a zoom lens's zoom factor at the start of a zoom move, and at its end
+    zoom_from: float = 1.0
+    zoom_to: float = 1.0
 
     def progress(self, t: float) -> float:
         """Clamped (t - t0) / (tf - t0): 0 before the start, 1 from tf on."""
@@ -782,7 +787,7 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
 def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
           arena: ArenaConfig, hint: Placement | None,
           extra: Mapping[str, float] | None = None) -> tuple[Placement, FramingPoint, float, list[str]]:
-    if tr.move in ("pan", "tilt"):
+    if tr.move in ("pan", "tilt", "zoom"):
         return _aim_tick(tr, poses, t, camera, cfg, arena, extra)
     if tr.trajectory is not None:
         from groundstation.trajectory import flight_tick
@@ -842,6 +847,12 @@ def _aim_tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camer
     if math.dist(position, tr.start_position) > 1e-9:
         warnings.append(f"an actor came within the safety radius of the {tr.move}'s camera position: the camera "
                         f"steps out of the way to ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f})")
+    if tr.move == "zoom":  # the lens zooms, the aim keeps the subject where it was on screen
+        zoom = tr.zoom_from * (tr.zoom_to / tr.zoom_from) ** w
+        lens = camera.at_zoom(zoom)
+        stub = replace(stub, screen=tr.start.screen, zoom=zoom)
+        placement, point = _aimed(stub, position, _aim(lens, position, stub.subjects, stub.screen, poses), poses, lens)
+        return placement, replace(point, zoom=zoom), s, warnings
     end = _aim(camera, position, stub.subjects, stub.screen, poses)
     o0 = tr.start_orientation
     yaw = vec.wrap(o0.yaw + w * turned(o0.yaw, end.yaw, tr.turn))
@@ -897,6 +908,21 @@ def _within_limits(plan, start: FramingPoint, poses: Mapping[str, Pose], camera:
                     f"from {name!r} ({begun:.2f} m): at its end {limit}")
 
 
+def _plan_zoom(spec: ShotSpec, poses: Mapping[str, Pose], drone: Pose, orientation: Orientation, camera: Camera,
+               t0: float, cfg: PlannerConfig, names: tuple[str, ...], move: Movement) -> Transition:
+    """A zoom lens's zoom from what the camera frames now (moves.plan_zoom)."""
+    from groundstation.moves import ZOOM_DOUBLING_S, MoveError, plan_zoom
+    start, warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin)
+    if warnings:
+        raise MoveError(f"{move.kind.value}: {warnings[0]}: frame the subject first")
+    plan = plan_zoom(move, spec, start, end_point(spec, place(spec, poses, camera)), camera, drone.position)
+    duration = spec.duration_s if spec.duration_s is not None else ZOOM_DOUBLING_S * abs(math.log2(plan.asked))
+    duration = max(duration, cfg.min_duration)
+    return Transition(spec, "framing", t0, t0 + duration, start, drone.position, orientation, drone.position,
+                      orientation, 0.0, cfg.ease, names, 0, plan.notes, None, plan.kind, plan.said, plan.asked,
+                      zoom_from=camera.zoom, zoom_to=camera.zoom * plan.asked)
+
+
 def held_end(tr: Transition, world: WorldState, t: float, camera: Camera, cfg: PlannerConfig,
              arena: ArenaConfig) -> tuple[Placement, FramingPoint]:
     """Where ``tr`` holds its shot once done, against the poses of ``world`` (the start of
@@ -938,6 +964,8 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
         spec = replace(spec, transition=Cut.CONTINUOUS)  # a move is flown, never cut
     if kind in ("pan", "tilt"):
         return _plan_aim_move(spec, poses, drone, orientation, camera, t0, cfg, "framing", names, move)
+    if kind == "zoom":
+        return _plan_zoom(spec, poses, drone, orientation, camera, t0, cfg, names, move)
     start, warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin)
     plan = None
     if kind in SPHERE_MOVES:
@@ -1012,5 +1040,5 @@ def goal_at(tr: Transition, world: WorldState, t: float, camera: Camera, cfg: Pl
     except PlacementError as exc:
         raise PlannerError(str(exc)) from None
     o = placement.orientation
-    goal = CameraGoal(t, placement.position, o.yaw, o.pitch, framing=point)
+    goal = CameraGoal(t, placement.position, o.yaw, o.pitch, framing=point)  # framing.zoom: a zoom move's lens
     return PlannerOutput(goal, s, placement, tuple(warnings))

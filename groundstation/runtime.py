@@ -264,6 +264,9 @@ class DroneLoop:
         self.spec_asked: ShotSpec | None = None
         #: the legs of a moving shot still to fly after the present transition (moves.Segment)
         self.legs: tuple = ()
+        #: a zoom lens: when and what it was last asked (MAV_CMD_SET_CAMERA_ZOOM); refused once
+        self._zoom_sent: tuple[float, float] | None = None
+        self._zoom_refused = False
         self.transition: Any = None
         self.nav_state: Any = None
         self.hold_at: NavSetpoint | None = None
@@ -544,6 +547,7 @@ class DroneLoop:
                         if self.spec_asked is not None and len(st.drone_loops) + len(st.crew.states) > 1:
                             st.watch_crew(t, world)
                         setpoint, accel, goal = self._navigate(t, world)
+                        self._zoom_lens(t, goal)
                         if prof is not None:
                             t0 = time.perf_counter_ns()  # _navigate timed its own phases
                         est = self.estimator.step(t, self.last_command, seen)
@@ -736,6 +740,34 @@ class DroneLoop:
             _lap(prof, "navigator", t0)
         self.nav_state = nav.state
         return nav.setpoint, nav.accel, out.goal
+
+    def _zoom_lens(self, t: float, goal: Any) -> None:
+        """A zoom move's lens (goal.framing.zoom): the camera's field of view from now on,
+        every framing computation and the preview with it, and the vehicle's camera asked
+        (MAV_CMD_SET_CAMERA_ZOOM) when it changed by 1 % or every 0.2 s; a vehicle that
+        cannot is said once (the framing is then judged with the zoom asked)."""
+        zoom = getattr(getattr(goal, "framing", None), "zoom", None)
+        if zoom is None or self.camera.zoom_max <= 1.0:
+            return
+        if abs(zoom - self.camera.zoom) > 1e-12:
+            self.camera = self.camera.at_zoom(zoom)
+        last = self._zoom_sent
+        if last is not None and (abs(last[1] / zoom - 1.0) < 0.01 and t - last[0] < 0.2 or last[1] == zoom):
+            return
+        self._zoom_sent = (t, zoom)
+        send = getattr(self.vehicle, "set_zoom", None)
+        if send is None or self._zoom_refused:
+            return
+
+        async def ask() -> None:
+            try:
+                await send(zoom, self.camera.zoom_max)
+            except Exception as exc:  # noqa: BLE001 - CommandError, a closed link
+                if not self._zoom_refused:
+                    self._zoom_refused = True
+                    self.station.event(self.name, "warning", f"the camera's zoom is not the vehicle's to set ({exc}): "
+                                       "the framing is judged with the zoom asked")
+        asyncio.get_running_loop().create_task(ask())
 
     def _next_leg(self, t: float, world: WorldState) -> None:
         """The next leg of a moving shot, from where the last one holds its shot; a move
@@ -1624,6 +1656,7 @@ class Runtime:
                 "target_screen": {k: list(v) for k, v in tel.target_screen.items()}, "safety": tel.safety, "mode": tel.mode,
                 "armed": tel.armed, "battery": tel.battery, "shot": tel.shot, "progress": tel.shot_progress,
                 "move": d.transition.move_said if d.transition is not None and d.transition.move else None,
+                "zoom": d.camera.zoom if d.camera.zoom_max > 1.0 else None,
                 "lateness": d.stats.lateness[-1] if d.stats.lateness else 0.0})
         if self.crew_link is not None:
             self.publish_crew(d, tel.t, world, pose, setpoint)

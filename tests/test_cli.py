@@ -77,8 +77,8 @@ def test_actors_outside_the_shot_are_reported_too():
     (["place", "MS on A", "--actor", "0,0,1,90"], "error: --actor '0,0,1,90': expected NAME=x,y,z,heading_deg"),
     (["place", "MS on A", "--actor", "A=0,0,1,90", "--actor", "A=1,0,1,90"],
      "error: --actor 'A=1,0,1,90': actor 'A' is given twice"),
-    (["place", "MS on A", "--actor", "A=0,0,1,90", "--camera", "zoom"],
-     "error: camera.toml: no camera 'zoom' (known: fixed, gimbal, gimbal3)"),
+    (["place", "MS on A", "--actor", "A=0,0,1,90", "--camera", "tele"],
+     "error: camera.toml: no camera 'tele' (known: fixed, gimbal, gimbal3, zoom)"),
     (["place", "MS on A and B", "--actor", "A=0,0,1.6,0", "--actor", "B=0,0,1.6,0"],
      "error: subjects 'A' and 'B' are at the same point"),
 ])

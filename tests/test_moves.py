@@ -132,43 +132,62 @@ def test_a_moving_shot_is_its_legs():
 # The closed loop
 # ---------------------------------------------------------------------------
 
-#: the gimbal's flight: the scenario's script with a tilt after the pan
-TILT = "tilt up to FS on B screenbottom in 3s\nwait 6s\n"
-#: the fixed camera's flight: a tilt it cannot do, refused while the pan's shot flies on
-REFUSED = "tilt up to FS on B screenbottom in 3s\nwait 3s\n"
-
-
-def _script(extra: str) -> str:
-    script = load_scenario("moves").script
-    cut = script.index("FS on A front zoom out")
-    return script[:cut] + extra + script[cut:]
+#: the closed-loop flight, on the zoom camera (camera.toml "zoom": a 3-axis gimbal, a 4x lens):
+#: the scenario's moves, a tilt after the pan, a refused move while the tilt's shot flies,
+#: then the lens zoomed in and out where the camera stands
+SCRIPT = """
+takeoff 1.6
+wait 3s
+LS on A front
+wait 10s
+dolly in to FS on A in 4s
+wait 7s
+track right to FS on A 34left in 5s
+wait 8s
+crane up to FS on A in 4s
+wait 7s
+pan left to FS on B in 4s
+wait 7s
+tilt up to FS on B screenbottom in 3s
+wait 5s
+dolly out to MS on B
+wait 1s
+zoom in to FS on B in 3s
+wait 6s
+zoom out to LS on B in 3s
+wait 6s
+land
+wait 4s
+"""
 
 
 def fly(job: tuple[str, str, str]) -> tuple[dict, list]:
-    """The moves scenario with ``camera`` on ``autopilot`` (a worker of lockstep_pool):
-    the summary and the log's flying ticks."""
+    """SCRIPT on the moves scenario's actors with ``camera`` on ``autopilot`` (a worker
+    of lockstep_pool): the summary and the log's flying ticks."""
     camera, autopilot, where = job
     with open(f"{where}/station.toml", "w") as f:
         f.write(f'[drones.D1]\ncamera = "{camera}"\n')
     with open(f"{where}/scenarios.toml", "w") as f:
         f.write(f'[moves.drones.D1]\nautopilot = "{autopilot}"\n')
+    with open(f"{where}/sitl.toml", "w") as f:
+        f.write("[sitl]\ncamera = true\n")  # a camera that takes MAV_CMD_SET_CAMERA_ZOOM
     log = Path(where) / "moves.gslog"
     log.unlink(missing_ok=True)  # a log opened again appends a run
-    out = run_virtual(run_lockstep("moves", script=_script(TILT if camera != "fixed" else REFUSED), log_path=log,
-                                   config_dir=where))
+    out = run_virtual(run_lockstep("moves", script=SCRIPT, log_path=log, config_dir=where))
     with open(log) as f:
         ticks = [r for r in map(json.loads, f.read().splitlines())
                  if r.get("kind") == "tick" and r.get("pose") and r["phase"] == "flying"]
     return out, ticks
 
 
-JOBS = [("gimbal", "ardupilot", folder("moves-gimbal-ardupilot")), ("fixed", "px4", folder("moves-fixed-px4"))]
+JOBS = [("zoom", "ardupilot", folder("moves-zoom-ardupilot"))]
 LOCKSTEP = [(fly, JOBS)]  # flown in the background while the suite runs (tests/lockstep_pool.py)
 
 
 @pytest.fixture(scope="module")
-def flights():
-    return {job[0]: run for job, run in zip(JOBS, fly_all(fly, JOBS))}
+def flight():
+    (run,) = fly_all(fly, JOBS)
+    return run
 
 
 def _legs(ticks: list) -> dict:
@@ -211,6 +230,16 @@ def _sy(camera: str) -> float:
     return cam.aspect / math.tan(0.5 * cam.hfov)
 
 
+def _framed(r, name: str, camera: str) -> float:
+    """The height (m) the frame covers at the subject's depth, the lens at the tick's zoom."""
+    cam = CONFIG.cameras[camera]
+    sy = _sy(camera) * (r.get("zoom") or 1.0)
+    sx = sy / cam.aspect
+    x, y = r["screen"][name]
+    depth = _dist(r, name) / math.sqrt((x / sx) ** 2 + 1.0 + (y / sy) ** 2)
+    return 2.0 * depth / sy
+
+
 def _aim_move(rs: list, camera: str) -> tuple[float, float, float, float, float]:
     """A pan or tilt: the drift (m), the yaw and pitch swept (deg) and asked (deg): the aim
     that puts the end subject at its screen position from where the camera began (a
@@ -229,19 +258,19 @@ def _aim_move(rs: list, camera: str) -> tuple[float, float, float, float, float]
     return drift, yaw, want_yaw, pitch, want_pitch
 
 
-def test_gimbal_moves_keep_their_invariants(flights):
-    out, ticks = flights["gimbal"]
+def test_each_move_keeps_its_invariant(flight):
+    out, ticks = flight
     legs = _legs(ticks)
-    assert set(legs) == {"dolly in", "track right", "crane up", "pan left", "tilt up", "zoom out"}, set(legs)
+    assert set(legs) == {"dolly in", "track right", "crane up", "pan left", "tilt up", "zoom in", "zoom out"}, set(legs)
     figures: dict = {}
     for move in ("pan left", "tilt up"):
-        drift, yaw, want_yaw, pitch, want_pitch = _aim_move(legs[move], "gimbal")
+        drift, yaw, want_yaw, pitch, want_pitch = _aim_move(legs[move], "zoom")
         figures[move] = (drift, yaw, want_yaw, pitch, want_pitch)
         assert drift <= 0.05, (move, drift)
         assert abs(yaw - want_yaw) <= 2.0 and abs(pitch - want_pitch) <= 2.0, figures[move]
         assert abs(yaw if move == "pan left" else pitch) > 15.0  # a real sweep
     assert figures["pan left"][1] > 0.0 and figures["tilt up"][3] > 0.0  # left: CCW; up: looking higher
-    for move, ratio in (("dolly in", FRAMED["FS"] / FRAMED["LS"]), ("zoom out", FRAMED["LS"] / FRAMED["FS"])):
+    for move, ratio in (("dolly in", FRAMED["FS"] / FRAMED["LS"]),):
         rs = legs[move]
         start = np.array(rs[0]["screen"]["A"])
         moved = max(float(np.linalg.norm(np.array(r["screen"]["A"]) - start)) for r in rs)
@@ -261,36 +290,37 @@ def test_gimbal_moves_keep_their_invariants(flights):
     rise = _elevation(rs[-1], "A") - _elevation(rs[0], "A")
     figures["crane up"] = (spread, rise)
     assert spread <= 0.05 and abs(rise - HIGH_STEP) <= 2.0, figures["crane up"]
-    print("gimbal moves:", {k: tuple(round(float(x), 4) for x in v) for k, v in figures.items()})
+    print("moves:", {k: tuple(round(float(x), 4) for x in v) for k, v in figures.items()})
     assert out["in_frame_ratio"] > 0.9
+    # a move refused while the tilt's shot flies: one line, the reason; the shot flies on
+    refused = next(o for o in out["replies"] if o["line"] == "dolly out to MS on B")
+    assert not refused["ok"] and "tighter" in refused["message"] and "'dolly in'" in refused["message"], refused
+    t = next(o for o in ticks if o["move"] == "tilt up")["t"]
+    zoom = next(o for o in ticks if o["move"] == "zoom in")["t"]
+    kept = [r for r in ticks if t + 4.0 < r["t"] < zoom]
+    assert zoom - t > 5.5
+    assert kept and all(r["shot"].startswith("tilt up") for r in kept)
 
 
-def test_fixed_camera_moves_and_a_refused_tilt(flights):
-    """The fixed camera (it leans with the body): the pan, track, crane and zoom keep
-    their invariants of position and distance; a tilt is refused and the pan's shot flies on."""
-    out, ticks = flights["fixed"]
+def test_a_zoom_lens_zooms_where_the_camera_stands(flight):
+    """camera.toml's zoom lens: the camera holds its position, the subject keeps its screen
+    position (through the lens as zoomed), the focal length changes by the sizes' ratio:
+    from B framed where the tilt left it to FS, then from FS to LS."""
+    out, ticks = flight
     legs = _legs(ticks)
-    assert set(legs) == {"dolly in", "track right", "crane up", "pan left", "zoom out"}, set(legs)
-    drift, yaw, want_yaw, _, _ = _aim_move(legs["pan left"], "fixed")
-    assert drift <= 0.05 and abs(yaw - want_yaw) <= 2.0, (drift, yaw, want_yaw)
-    for move in ("track right", "crane up"):
+    before = legs["zoom in"][0]
+    framed = _framed(before, "B", "zoom")
+    figures = {}
+    for move, ratio in (("zoom in", framed / FRAMED["FS"]), ("zoom out", FRAMED["FS"] / FRAMED["LS"])):
         rs = legs[move]
-        assert max(abs(_dist(r, "A") / _dist(rs[0], "A") - 1.0) for r in rs) <= 0.05, move
-    rise = _elevation(legs["crane up"][-1], "A") - _elevation(legs["crane up"][0], "A")
-    assert abs(rise - HIGH_STEP) <= 2.0, rise
-    got = _dist(legs["zoom out"][-1], "A") / _dist(legs["zoom out"][0], "A")
-    assert abs(got / (FRAMED["LS"] / FRAMED["FS"]) - 1.0) <= 0.05, got
-    figures = {"pan left": (drift, yaw, want_yaw), "crane up": (rise,), "zoom out": (got,)}
-    for move in ("dolly in", "track right", "crane up", "zoom out"):
-        rs = legs[move]
-        start = np.array(rs[0]["screen"]["A"])
-        figures[move] = figures.get(move, ()) + (max(abs(_dist(r, "A") / _dist(rs[0], "A") - 1.0) for r in rs) if move != "dolly in"
-                          else _dist(rs[-1], "A") / _dist(rs[0], "A"),
-                          max(float(np.linalg.norm(np.array(r["screen"]["A"]) - start)) for r in rs))
-    crane = next(o for o in out["replies"] if o["line"].startswith("crane up"))
-    print("fixed moves:", {k: tuple(round(float(x), 4) for x in v) for k, v in figures.items()}, crane["warnings"])
-    refused = [o for o in out["replies"] if o["line"].startswith("tilt up")]
-    assert refused and not refused[0]["ok"] and "fixed to the body" in refused[0]["message"], refused
-    t = next(r["t"] for r in ticks if r["move"] == "pan left")
-    after = [r for r in ticks if r["t"] > t + 9.0 and r["shot"].startswith(("pan", "tilt"))]
-    assert after and all(r["shot"].startswith("pan left") for r in after)  # the pan's shot kept flying
+        name = "B"
+        drift = max(float(np.linalg.norm(_p(r) - _p(rs[0]))) for r in rs)
+        start = np.array(rs[0]["screen"][name])
+        moved = max(float(np.linalg.norm(np.array(r["screen"][name]) - start)) for r in rs)
+        got = rs[-1]["zoom"] / rs[0]["zoom"]
+        figures[move] = (drift, moved, got, ratio)
+        assert drift <= 0.05 and moved <= 0.03, figures[move]
+        assert abs(got / ratio - 1.0) <= 0.05, figures[move]
+    print("zoom lens:", {k: tuple(round(float(x), 4) for x in v) for k, v in figures.items()})
+    assert legs["zoom out"][-1]["zoom"] > 1.0  # the lens stays where it was left
+    assert not any("zoom is not the vehicle's" in e for e in out.get("events", [])), out.get("events")

@@ -146,6 +146,7 @@ class Autopilot:
         self.gimbal_pitch = self.gimbal_yaw = 0.0
         self.gimbal_target = (0.0, 0.0)
         self.recording_since: float | None = None
+        self.zoom_percent = 0.0  # the camera's zoom lens, ZOOM_TYPE_RANGE (MAV_CMD_SET_CAMERA_ZOOM)
         self.statustexts: list[str] = []  # every text sent, for tests and logs
         self._text_id = 0
         self.last_gcs_heartbeat = 0.0
@@ -350,6 +351,11 @@ class Autopilot:
         if cmd == mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW and self.cfg.gimbal:
             self._aim_gimbal(math.radians(p[0]), math.radians(p[1]))
             return [self.ack(cmd, ACCEPTED, src), self.build(GIMBAL_STATUS)]
+        if cmd == mav.MAV_CMD_SET_CAMERA_ZOOM and self.cfg.camera:
+            if int(p[0]) != mav.ZOOM_TYPE_RANGE or not 0.0 <= p[1] <= 100.0:
+                return [self.ack(cmd, DENIED, src)]
+            self.zoom_percent = float(p[1])
+            return [self.ack(cmd, ACCEPTED, src)]
         if cmd in (mav.MAV_CMD_VIDEO_START_CAPTURE, mav.MAV_CMD_VIDEO_STOP_CAPTURE) and self.cfg.camera:
             if cmd == mav.MAV_CMD_VIDEO_START_CAPTURE:
                 if self.recording_since is None:

@@ -15,7 +15,7 @@ with the body as far as its mount does not level it (:func:`camera_pose`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 from groundstation import frames
@@ -115,17 +115,34 @@ class Mount:
 
 @dataclass(frozen=True)
 class Camera:
-    """A pinhole camera: horizontal field of view (rad), aspect ratio (width/height), mount."""
+    """A pinhole camera: horizontal field of view (rad), aspect ratio (width/height), mount.
+
+    A zoom lens (``zoom_max`` > 1: its longest focal length over its widest) is at ``zoom``
+    (1 = widest) and ``hfov`` is its field of view there: :meth:`at_zoom` gives the same
+    lens zoomed elsewhere, so every framing computation, the preview and the measurement
+    see the field of view the lens has now.
+    """
 
     hfov: float
     aspect: float
     mount: Mount = Mount()
+    zoom_max: float = 1.0
+    zoom: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.hfov < math.pi:
             raise ValueError(f"hfov must be in (0, 180) degrees, got {math.degrees(self.hfov):.3f}")
         if not self.aspect > 0.0:
             raise ValueError(f"aspect must be positive, got {self.aspect}")
+        if not (self.zoom_max >= 1.0 and 1.0 <= self.zoom <= self.zoom_max * (1.0 + 1e-9)):
+            raise ValueError(f"zoom {self.zoom:g} must be within 1..zoom_max {self.zoom_max:g} (zoom_max >= 1)")
+
+    def at_zoom(self, zoom: float) -> "Camera":
+        """This lens at ``zoom`` (clamped to 1..zoom_max): the focal length scaled, the
+        field of view narrowed about the optical axis."""
+        z = min(self.zoom_max, max(1.0, zoom))
+        wide = math.atan(math.tan(0.5 * self.hfov) * self.zoom)
+        return replace(self, hfov=2.0 * math.atan(math.tan(wide) / z), zoom=z)
 
     @cached_property
     def sx(self) -> float:
