@@ -324,3 +324,23 @@ def test_a_zoom_lens_zooms_where_the_camera_stands(flight):
     print("zoom lens:", {k: tuple(round(float(x), 4) for x in v) for k, v in figures.items()})
     assert legs["zoom out"][-1]["zoom"] > 1.0  # the lens stays where it was left
     assert not any("zoom is not the vehicle's" in e for e in out.get("events", [])), out.get("events")
+
+
+def test_a_zoom_lens_plans_its_focal_length_and_stops_at_its_ends():
+    from groundstation.config import ConfigError, camera_from_table
+    cam = CONFIG.cameras["zoom"]
+    assert cam.zoom_max == 4.0 and cam.zoom == 1.0
+    tele = cam.at_zoom(2.0)
+    assert math.isclose(math.tan(0.5 * tele.hfov) * 2.0, math.tan(0.5 * cam.hfov)) and tele.sy == pytest.approx(2 * cam.sy)
+    assert tele.at_zoom(1.0).hfov == pytest.approx(cam.hfov) and cam.at_zoom(9.0).zoom == 4.0
+    tr, start, end = _plan("FS on A front zoom in to MS on A", "zoom")
+    assert tr.move == "zoom" and start.goal.position == end.goal.position
+    assert tr.zoom_to == pytest.approx(2.0 / 0.85) and end.goal.framing.zoom == pytest.approx(2.0 / 0.85)
+    tr, _, _ = _plan("FS on A front zoom in to CU on A", "zoom")  # 5.7x asked of a 4x lens
+    assert tr.zoom_to == 4.0 and any("the lens stops at 4.00x" in w for w in tr.warnings)
+    with pytest.raises(MoveError, match="nothing to zoom"):
+        _plan("FS on A front zoom out to LS on A", "zoom")  # at its widest already
+    with pytest.raises(MoveError, match="'zoom in'"):
+        _plan("FS on A front zoom out to MS on A", "zoom")
+    with pytest.raises(ConfigError, match="zoom_max"):
+        camera_from_table({"hfov_deg": 84.0, "aspect": 1.5, "mount": "fixed", "pitch_deg": 0.0, "zoom_max": 0.5}, "c")
