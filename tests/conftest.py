@@ -37,6 +37,13 @@ def pytest_collection_modifyitems(session, config, items):
     for module in modules:
         for fly, jobs in module.LOCKSTEP:
             lockstep_pool.submit(fly, jobs)
+    started = []
+    for item in items:  # real-time runs of other processes: started now, overlapping the suite
+        module = getattr(item, "module", None)
+        if module is not None and hasattr(module, "BACKGROUND") and module not in started:
+            started.append(module)
+            for run, jobs in module.BACKGROUND:
+                lockstep_pool.start(run, jobs)
 
 
 def pytest_sessionfinish(session, exitstatus):

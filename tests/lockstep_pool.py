@@ -23,7 +23,7 @@ import os
 import pickle
 import shutil
 import tempfile
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -79,9 +79,40 @@ def fly_all(fly: Callable[[Any], Any], jobs: Sequence[Any]) -> list:
     return [pickle.loads(_futures[_key(fly, job)].result()) for job in jobs]
 
 
+# ---------------------------------------------------------------------------
+# Real-time runs of other processes, in the background too
+# ---------------------------------------------------------------------------
+#
+# A test that only starts processes and waits for them (a flight of its own on real time,
+# in its own processes) spends its wall time sleeping: a module declares such runs in
+# ``BACKGROUND`` (a list of ``(run, jobs)``, as LOCKSTEP), and conftest.py starts them at
+# collection in threads of the test process (they wait on pipes, holding no GIL), so they
+# overlap the rest of the suite. A run is a module-level function returning what its test
+# asserts on; :func:`background` waits for it (or runs it now when it was not started).
+
+_threads: ThreadPoolExecutor | None = None
+_runs: dict[tuple, Future] = {}
+
+
+def start(run: Callable[[Any], Any], jobs: Sequence[Any]) -> None:
+    """Start ``run(job)`` for every job in a background thread (those not started yet)."""
+    global _threads
+    if _threads is None:
+        _threads = ThreadPoolExecutor(max_workers=2, thread_name_prefix="background-run")
+    for job in jobs:
+        if _key(run, job) not in _runs:
+            _runs[_key(run, job)] = _threads.submit(run, job)
+
+
+def background(run: Callable[[Any], Any], job: Any) -> Any:
+    """``run(job)``, from the background (started now if it was not)."""
+    start(run, [job])
+    return _runs[_key(run, job)].result()
+
+
 def shutdown() -> None:
     """Stop the workers (a flight nobody waited for is not finished) and remove the folder."""
-    global _pool, _folder
+    global _pool, _folder, _threads
     pool, _pool = _pool, None
     if pool is not None:
         for f in _futures.values():
@@ -93,6 +124,10 @@ def shutdown() -> None:
         for p in processes:
             p.join(5)
     _futures.clear()
+    threads, _threads = _threads, None
+    if threads is not None:
+        threads.shutdown(wait=True, cancel_futures=True)  # a run owns processes: let it reap them
+    _runs.clear()
     if _folder is not None:
         shutil.rmtree(_folder, ignore_errors=True)
         _folder = None

@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+from lockstep_pool import background, folder
+
 from groundstation.flightlog import read_log
 
 
@@ -27,7 +29,10 @@ def _start(args: list[str], pattern: str) -> tuple[subprocess.Popen, str]:
     raise AssertionError(f"{args[0]} did not start")
 
 
-def test_fly_a_px4_sitl_with_actors_from_natnet_and_the_autopilots_own_pose(tmp_path):
+def px4_flight(where: str) -> subprocess.CompletedProcess:
+    """``fly`` against a PX4 SITL fake and the NatNet fake, each its own process on real
+    time (a background run of tests/lockstep_pool.py: it only waits on them)."""
+    tmp_path = Path(where)
     script = tmp_path / "take.txt"
     script.write_text("# a short take\ntakeoff 1.5\nwait 3s\nMS on A front\nwait 4s\nMS on Q\nland\nwait 3s\n")
     log = tmp_path / "fly.gslog"
@@ -35,14 +40,23 @@ def test_fly_a_px4_sitl_with_actors_from_natnet_and_the_autopilots_own_pose(tmp_
     natnet, port = _start(["mocap", "serve", "--scenario", "paper-1", "--command-port", "0", "--data-port", "0"],
                           r"command port (\d+)")
     try:
-        out = subprocess.run([sys.executable, "-m", "groundstation", "fly", "--vehicle", url, "--mocap",
-                              f"natnet://127.0.0.1:{port}", "--drone-pose", "vehicle", "--script", str(script),
-                              "--log", str(log)], stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                             timeout=120)
+        return subprocess.run([sys.executable, "-m", "groundstation", "fly", "--vehicle", url, "--mocap",
+                               f"natnet://127.0.0.1:{port}", "--drone-pose", "vehicle", "--script", str(script),
+                               "--log", str(log)], stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                              timeout=120)
     finally:
         for p in (sitl, natnet):
             p.terminate()
             p.wait(10)
+
+
+PX4 = [folder("fly-px4")]
+BACKGROUND = [(px4_flight, PX4)]  # started at collection (tests/conftest.py)
+
+
+def test_fly_a_px4_sitl_with_actors_from_natnet_and_the_autopilots_own_pose():
+    out = background(px4_flight, PX4[0])
+    log = Path(PX4[0]) / "fly.gslog"
     assert out.returncode == 0, out.stderr[-2000:]
     records = read_log(log).records
     ops = {r["line"]: r for r in records if r["kind"] == "operator"}

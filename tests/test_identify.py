@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from lockstep_pool import background, folder
 
 from groundstation.config import ConfigError
 from groundstation.control.identify import (Fit, Param, decide, fit_all, fit_climb, log_responses,
@@ -321,12 +322,12 @@ def test_command_errors_are_one_line(tmp_path, args, message):
 # --- the step tests flown on the SITL fake --------------------------------------------
 
 
-def test_step_tests_fly_on_the_conservative_hold_and_fit(tmp_path):
-    """identify --fly on the fake (its own process): the hold flies the steps whatever the
-    model, the log fits, and the fit lands near what the fake answers (its tilt lag, the
-    drag it is given) without any model of it in the hold."""
+def step_flight(where: str) -> subprocess.CompletedProcess:
+    """identify --fly on the fake, both in their own processes on real time (a background
+    run of tests/lockstep_pool.py: it only waits on them, overlapping the suite)."""
     import socket
 
+    tmp_path = Path(where)
     (tmp_path / "sitl.toml").write_text("[ardupilot]\nready_delay_s = 3.0\n")  # still booting when it connects
     (tmp_path / "control.toml").write_text("# mine\n[lqr]\nlqr_r = 0.5   # kept\n")
     with socket.socket() as s:
@@ -335,12 +336,26 @@ def test_step_tests_fly_on_the_conservative_hold_and_fit(tmp_path):
     fake = subprocess.Popen([sys.executable, "-m", "groundstation.fakes.sitl", "--port", str(port), "--config", str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert "listening on" in fake.stdout.readline()
-        r = gs("--fly", f"tcp:127.0.0.1:{port}", "--log", tmp_path / "steps.jsonl", "--config", tmp_path,
-               "--slack", "8", timeout=150)
+        line = fake.stdout.readline()
+        if "listening on" not in line:
+            return subprocess.CompletedProcess(fake.args, -1, "", f"the fake did not listen: {line!r}")
+        return gs("--fly", f"tcp:127.0.0.1:{port}", "--log", tmp_path / "steps.jsonl", "--config", tmp_path,
+                  "--slack", "8", timeout=150)
     finally:
         fake.terminate()
         fake.wait(10)
+
+
+STEPS = [folder("identify-steps")]
+BACKGROUND = [(step_flight, STEPS)]  # started at collection, overlapping the suite (tests/lockstep_pool.py)
+
+
+def test_step_tests_fly_on_the_conservative_hold_and_fit():
+    """identify --fly on the fake (its own process): the hold flies the steps whatever the
+    model, the log fits, and the fit lands near what the fake answers (its tilt lag, the
+    drag it is given) without any model of it in the hold."""
+    tmp_path = Path(STEPS[0])
+    r = background(step_flight, STEPS[0])
     print(r.stdout)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "on the conservative hold" in r.stdout and "wrote [model]" in r.stdout

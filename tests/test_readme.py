@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from lockstep_pool import background, folder
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -31,11 +33,22 @@ def test_ci_runs_the_readme_test_command():
     assert quick_start_commands()[1] in ci
 
 
-def test_the_main_job_flies_the_single_actor_scenario_and_prints_its_summary(tmp_path):
+def main_job(where: str) -> subprocess.CompletedProcess:
+    """The README's first command's main job, in its own process on real time (a background
+    run of tests/lockstep_pool.py: it only waits on it, overlapping the suite)."""
+    words = shlex.split(quick_start_commands()[0].split("&&")[-1])
+    return subprocess.run([sys.executable, "-m", "groundstation", *words[1:], "--log", f"{where}/main.gslog"],
+                          capture_output=True, text=True, timeout=300, cwd=where)
+
+
+MAIN = [folder("readme-main-job")]
+BACKGROUND = [(main_job, MAIN)]  # started at collection (tests/conftest.py)
+
+
+def test_the_main_job_flies_the_single_actor_scenario_and_prints_its_summary():
     words = shlex.split(quick_start_commands()[0].split("&&")[-1])
     assert words[0].endswith("groundstation")
-    out = subprocess.run([sys.executable, "-m", "groundstation", *words[1:], "--log", str(tmp_path / "main.gslog")],
-                         capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    out = background(main_job, MAIN[0])
     assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     for key in ("in_frame_ratio", "framing_error_rms", "framing_error_max", "min_actor_distance_m", "left_arena",
