@@ -17,21 +17,25 @@ if os.environ.get("CI"):
 @pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(session, config, items):
     """The lock-step flights of the modules that declare ``LOCKSTEP`` start in the
-    background now (tests/lockstep_pool.py), and those modules' tests run last: the
-    flights fill the idle time of the real-time tests before them. After ``-k``/``-m``
-    deselection (trylast), so only the selected modules' flights are flown."""
+    background now (tests/lockstep_pool.py), and those modules' tests run late: the
+    flights fill the idle time of the real-time tests before them. The tests marked
+    ``quiet`` run after them, when the background is done (lockstep_pool.wait_quiet).
+    After ``-k``/``-m`` deselection (trylast), so only the selected modules' flights are flown."""
     import lockstep_pool
 
-    early, late, modules = [], [], []
+    early, late, quiet, modules = [], [], [], []
     for item in items:
         module = getattr(item, "module", None)
-        if module is not None and hasattr(module, "LOCKSTEP"):
+        if item.get_closest_marker("quiet") is not None:
+            quiet.append(item)
+        elif module is not None and hasattr(module, "LOCKSTEP"):
             late.append(item)
             if module not in modules:
                 modules.append(module)
         else:
             early.append(item)
-    items[:] = early + late
+    # the quiet tests last: by then every background flight has been waited for
+    items[:] = early + late + quiet
     if config.option.collectonly:
         return
     for module in modules:
@@ -44,6 +48,13 @@ def pytest_collection_modifyitems(session, config, items):
             started.append(module)
             for run, jobs in module.BACKGROUND:
                 lockstep_pool.start(run, jobs)
+
+
+def pytest_runtest_setup(item):
+    if item.get_closest_marker("quiet") is not None:
+        import lockstep_pool
+
+        lockstep_pool.wait_quiet()
 
 
 def pytest_sessionfinish(session, exitstatus):

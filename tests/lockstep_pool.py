@@ -110,6 +110,13 @@ def background(run: Callable[[Any], Any], job: Any) -> Any:
     return _runs[_key(run, job)].result()
 
 
+def wait_quiet() -> None:
+    """Until every flight and run started in the background is done (whatever its outcome:
+    the test that asked for it reports that)."""
+    from concurrent.futures import wait
+    wait(list(_futures.values()) + list(_runs.values()))
+
+
 def shutdown() -> None:
     """Stop the workers (a flight nobody waited for is not finished) and remove the folder."""
     global _pool, _folder, _threads

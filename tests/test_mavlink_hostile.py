@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from groundstation.fakes.sitl.server import Sitl
 from groundstation.flightlog import read_log
 
@@ -149,6 +151,7 @@ def _displacement(run: dict) -> float:
     return worst
 
 
+@pytest.mark.quiet  # its figures need the machine's time: after the background flights
 def test_a_flood_of_garbage_foreign_and_spoofed_mavlink_does_not_take_the_drone(tmp_path):
     natnet, nport = _start(["mocap", "serve", "--scenario", "paper-1", "--command-port", "0", "--data-port", "0"],
                            r"command port (\d+)")

@@ -155,6 +155,7 @@ def _zenoh_toml(mode: str, listen=(), connect=()) -> str:
             f"connect = {json.dumps(list(connect))}\nmulticast_scouting = false\n")
 
 
+@pytest.mark.quiet  # its figures need the machine's time: after the background flights
 def test_two_station_hosts_a_mocap_host_and_a_remote_share_one_shoot(tmp_path):
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, Path] = {}

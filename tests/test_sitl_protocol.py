@@ -235,6 +235,7 @@ def test_async_api_real_bytes():
     asyncio.run(main())
 
 
+@pytest.mark.quiet  # its figures need the machine's time: after the background flights
 def test_cli_prints_where_it_listens_and_exits_cleanly_on_ctrl_c():
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd()] + sys.path))
     p = subprocess.Popen([sys.executable, "-m", "groundstation.fakes.sitl", "--autopilot", "px4", "--port", "0", "--speedup", "5"],
