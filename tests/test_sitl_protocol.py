@@ -236,10 +236,11 @@ def test_async_api_real_bytes():
 
 
 @pytest.mark.quiet  # its figures need the machine's time: after the background flights
-def test_cli_prints_where_it_listens_and_exits_cleanly_on_ctrl_c():
+def test_cli_prints_where_it_listens_and_exits_cleanly_on_ctrl_c(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd()] + sys.path))
+    err = (tmp_path / "stderr.txt").open("w+")  # a file, not a pipe: the child never blocks writing to it
     p = subprocess.Popen([sys.executable, "-m", "groundstation.fakes.sitl", "--autopilot", "px4", "--port", "0", "--speedup", "5"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                         stdout=subprocess.PIPE, stderr=err, text=True, env=env)
     try:
         line = p.stdout.readline()
         assert "listening on tcp:127.0.0.1:" in line
@@ -248,11 +249,19 @@ def test_cli_prints_where_it_listens_and_exits_cleanly_on_ctrl_c():
         assert m.wait_heartbeat(timeout=5).autopilot == 12
         m.close()
         p.send_signal(signal.SIGINT)
-        assert p.wait(10) == 0
-        assert "Traceback" not in p.stderr.read()
+        try:
+            code = p.wait(10)
+        except subprocess.TimeoutExpired:
+            state = (f"SIGINT here: {signal.getsignal(signal.SIGINT)}, blocked: "
+                     f"{sorted(signal.pthread_sigmask(signal.SIG_BLOCK, []))}")
+            raise AssertionError(f"no exit 10 s after SIGINT ({state}); its stderr:\n"
+                                 f"{(tmp_path / 'stderr.txt').read_text()[-3000:]}") from None
+        assert code == 0
+        assert "Traceback" not in (tmp_path / "stderr.txt").read_text()
     finally:
         if p.poll() is None:
             p.kill()
+        err.close()
 
 
 def test_cli_bad_config_is_one_line_error(tmp_path):
