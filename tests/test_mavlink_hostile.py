@@ -165,7 +165,7 @@ def test_a_flood_of_garbage_foreign_and_spoofed_mavlink_does_not_take_the_drone(
         assert run["returncode"] == 0, run["stdout"][-3000:]
         ops = run["ops"]
         assert ops["takeoff 1.5"]["ok"] and ops["MS on A front"]["ok"], ops
-        assert ops["land"]["ok"], (ops["land"], run["events"][-20:])
+        assert ops["land"]["ok"], (ops["land"].get("reply"), run["events"][-20:])
     flood = hostile["flood"]
     assert flood["sent"] >= 100_000 and flood["errors"] < flood["sent"] // 100, flood
     # setpoints kept reaching the fake at the stream's rate during the flood (50 Hz + heartbeats)

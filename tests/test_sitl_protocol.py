@@ -239,8 +239,12 @@ def test_async_api_real_bytes():
 def test_cli_prints_where_it_listens_and_exits_cleanly_on_ctrl_c(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd()] + sys.path))
     err = (tmp_path / "stderr.txt").open("w+")  # a file, not a pipe: the child never blocks writing to it
+    # Ctrl-C at a terminal reaches a foreground process with SIGINT's default disposition;
+    # a suite started in the background by a shell without job control ignores SIGINT, and
+    # a child inherits an ignored signal (the first CI runs of issue 18 timed out here so)
     p = subprocess.Popen([sys.executable, "-m", "groundstation.fakes.sitl", "--autopilot", "px4", "--port", "0", "--speedup", "5"],
-                         stdout=subprocess.PIPE, stderr=err, text=True, env=env)
+                         stdout=subprocess.PIPE, stderr=err, text=True, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = p.stdout.readline()
         assert "listening on tcp:127.0.0.1:" in line
