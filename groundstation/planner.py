@@ -729,8 +729,8 @@ class Transition:
     move: str = ""
     move_said: str = ""
     move_asked: float = 0.0
-    #: a predefined trajectory flown (groundstation/trajectory.py: plan_flight), after an
-    #: approach of ``approach_s`` (s) to its first keyframe
+    #: a predefined trajectory flown (groundstation/trajectory.py: plan_flight), the drone
+    #: joining its moving keyframes over ``approach_s`` (s; 0: it began on the first)
     trajectory: object = None
     approach_s: float = 0.0
     #: a zoom lens's zoom factor at the start of a zoom move, and at its end
@@ -834,10 +834,12 @@ def _aimed(stub: FramingPoint, position: Vec, orientation: Orientation, poses: M
 
 def _aim_tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
               arena: ArenaConfig, extra: Mapping[str, float] | None) -> tuple[Placement, FramingPoint, float, list[str]]:
-    """A pan or tilt (groundstation/moves.py): the camera where the move started (pushed
-    out of an actor's way, if one walks up to it), its aim turned by the eased weight from
-    the start's orientation to the aim at the end composition from there, re-solved on the
-    poses now; after tf that aim held, tracking the subjects."""
+    """A pan, tilt or a zoom lens's zoom (groundstation/moves.py): the camera where the move
+    started (pushed out of an actor's way, if one walks up to it); a pan or tilt turns its
+    aim by the eased weight from the start's orientation to the aim at the end composition
+    from there, a zoom moves the focal length geometrically from ``zoom_from`` to
+    ``zoom_to`` aiming to keep the start's screen positions; re-solved on the poses now;
+    after tf the end held, tracking the subjects."""
     s = tr.progress(t)
     w = ease(tr.ease, s)
     stub = _aim_stub(tr.spec, w)
