@@ -97,6 +97,12 @@ while True:
 """
 
 
+def _warnings(log: Path) -> str:
+    """A station's warnings and errors from its output (why a line of the shoot failed)."""
+    lines = [x for x in log.read_text(errors="replace").splitlines() if "warning" in x.lower() or "error" in x.lower()]
+    return "\n".join(lines)[-3000:]
+
+
 def _ip(*args: str, ns: str | None = None) -> None:
     cmd = (["ip", "netns", "exec", ns, "ip"] if ns else ["ip"]) + list(args)
     r = subprocess.run(cmd, capture_output=True, text=True)
@@ -246,7 +252,7 @@ def test_two_station_hosts_a_mocap_host_and_a_remote_share_one_shoot(tmp_path):
     poses = [r for r in rows if r["k"] == "pose"]
     tels = [r for r in rows if r["k"] == "tel"]
     assert "heard D1, D2, D3, D4" in remote_out, tails()
-    assert "0 failed" in remote_out, remote_out
+    assert "0 failed" in remote_out, remote_out + "".join(f"\n--- {h}'s warnings ---\n{_warnings(logs[h])}" for h in ("st1", "st2"))
     for d in DRONES:  # the remote hears every drone of both stations
         assert f"heard {d}: " in remote_out, remote_out
 
