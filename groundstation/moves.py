@@ -38,17 +38,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Mapping
+from typing import Mapping
 
 from groundstation.framing import vec
 from groundstation.framing.camera import Camera, Orientation
 from groundstation.types import Movement, MovementKind, Pose, Shot, ShotSpec, SubjectSpec, WorldState
 
-from groundstation.planner import turned
-
-if TYPE_CHECKING:
-    from groundstation.config import ArenaConfig
-    from groundstation.planner import FramingPoint, PlannerConfig, Transition
+from groundstation.config import ArenaConfig
+from groundstation.planner import FramingPoint, PlannerConfig, Transition, turned
 
 #: the words flown by an invariant (hold is the plain framing-space transition)
 MOVES = ("pan", "tilt", "dolly", "track", "crane", "zoom")
@@ -73,7 +70,7 @@ class MovePlan:
     kind: str
     said: str
     spec: ShotSpec
-    end: "FramingPoint | None"
+    end: FramingPoint | None
     turn: int
     asked: float
     notes: tuple[str, ...] = ()
@@ -95,7 +92,7 @@ def invariant_of(move: Movement, camera: Camera) -> str:
     return kind
 
 
-def sphere_spec(point: "FramingPoint", spec: ShotSpec) -> ShotSpec:
+def sphere_spec(point: FramingPoint, spec: ShotSpec) -> ShotSpec:
     """The one-subject shot that holds ``point`` (its profile, vertical angle, size and
     screen position), with ``spec``'s timing and text: what a sphere move ends on."""
     main = spec.subjects[0]
@@ -105,7 +102,7 @@ def sphere_spec(point: "FramingPoint", spec: ShotSpec) -> ShotSpec:
                    elevation_given=True, over_shoulder=None)
 
 
-def _fixed_crane(point: "FramingPoint", start: "FramingPoint", camera: Camera, words: str) -> "FramingPoint":
+def _fixed_crane(point: FramingPoint, start: FramingPoint, camera: Camera, words: str) -> FramingPoint:
     """A fixed camera's crane: its pitch is the mount's, so the vertical angle is the
     subject's screen height (camera.elevation_for_pitch); the screen y that gives the
     crane's angle, and the framed height that keeps the distance with it."""
@@ -183,7 +180,7 @@ def plan_aim_move(move: Movement, spec: ShotSpec, position: tuple[float, float, 
 ZOOM_DOUBLING_S = 2.0
 
 
-def plan_zoom(move: Movement, spec: ShotSpec, start: "FramingPoint", end: "FramingPoint", camera: Camera,
+def plan_zoom(move: Movement, spec: ShotSpec, start: FramingPoint, end: FramingPoint, camera: Camera,
               position: tuple[float, float, float]) -> MovePlan:
     """A zoom of a zoom lens (camera.toml ``zoom_max``): the camera stays where it stands,
     the subject keeps its screen position (the aim follows it), the focal length goes from
@@ -214,8 +211,8 @@ def plan_zoom(move: Movement, spec: ShotSpec, start: "FramingPoint", end: "Frami
                     tuple(notes))
 
 
-def plan_sphere_move(move: Movement, spec: ShotSpec, start: "FramingPoint", end: "FramingPoint",
-                     camera: Camera, cfg: "PlannerConfig") -> MovePlan:
+def plan_sphere_move(move: Movement, spec: ShotSpec, start: FramingPoint, end: FramingPoint,
+                     camera: Camera, cfg: PlannerConfig) -> MovePlan:
     """A dolly, track or crane from the framing point ``start`` towards ``end`` (the end
     composition as placed now): only the word's property of ``start`` changes."""
     kind = invariant_of(move, camera)
@@ -328,10 +325,10 @@ def segments_of(shot: Shot, specs: tuple[ShotSpec, ...]) -> tuple[Segment, ...]:
     return tuple(Segment(m if m is not None and m.kind is not MovementKind.HOLD else None, s) for m, s in legs)
 
 
-def plan_leg(prev: "Transition | None", leg: Segment, world: WorldState, drone: Pose, camera: Camera, t: float,
-             cfg: "PlannerConfig", arena: "ArenaConfig", *, mode: str = "framing",
+def plan_leg(prev: Transition | None, leg: Segment, world: WorldState, drone: Pose, camera: Camera, t: float,
+             cfg: PlannerConfig, arena: ArenaConfig, *, mode: str = "framing",
              camera_pitch: float | None = None, actors: tuple[str, ...] | None = None,
-             framing: tuple[str, ...] = ()) -> "Transition":
+             framing: tuple[str, ...] = ()) -> Transition:
     """The transition of ``leg`` at ``t`` (s): from where the drone is (``drone``, the
     gimbal's ``camera_pitch``) for the first leg, from where ``prev`` holds its shot for
     the next ones (so each move starts on the composition the sentence gave it).
@@ -353,7 +350,7 @@ def plan_leg(prev: "Transition | None", leg: Segment, world: WorldState, drone: 
 
 
 def plan_legs(legs: tuple[Segment, ...], world: WorldState, drone: Pose, camera: Camera, t: float,
-              cfg: "PlannerConfig", arena: "ArenaConfig", **kw) -> tuple["Transition", ...]:
+              cfg: PlannerConfig, arena: ArenaConfig, **kw) -> tuple[Transition, ...]:
     """Every leg planned against the poses of ``world``, each from the previous one's
     end: the check a moving shot passes before it flies (a refused move raises
     :class:`MoveError` naming the move), and the first leg to fly."""

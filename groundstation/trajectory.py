@@ -34,6 +34,8 @@ SPACES = ("framing", "world")
 #: m: a drone this near the first keyframe (placed now, the safety rules applied) starts
 #: on the keyframes at once, without an approach (a take flown again from where it began)
 JOIN_WITHIN = 0.25
+#: placements of a trajectory checked when it is flown (safety moves, speed), at most
+CHECK_SAMPLES = 64
 _FRAMING_KEYS = {"t", "subjects", "screen", "profile_deg", "vertical_deg", "size", "framed_height", "theta_deg",
                  "phi_deg"}
 _WORLD_KEYS = {"t", "position", "yaw_deg", "pitch_deg"}
@@ -393,8 +395,10 @@ def plan_flight(traj: Trajectory, world: WorldState, drone: Pose, camera: Camera
     reach = math.dist(drone.position, first.position)
     approach = 0.0 if reach <= JOIN_WITHIN else max(cfg.min_duration, reach / cfg.default_speed)
     draft = replace(draft, tf=t0 + max(approach, traj.duration), approach_s=approach, end_position=first.position)
-    # the trajectory's own moves against the poses now: where it asks too much
-    step, last, fastest = 0.1, None, (0.0, 0.0)
+    # the trajectory's own moves against the poses now: where it asks too much. At most
+    # CHECK_SAMPLES placements (this runs on the station's loop: ~0.3 ms each, so a long
+    # trajectory sampled every 0.1 s would stall the control ticks)
+    step, last, fastest = max(0.1, traj.duration / CHECK_SAMPLES), None, (0.0, 0.0)
     span: list = []  # [first warning, from, to] of the samples the safety rules moved
     n = int(traj.duration / step) + 1
     for i in range(n + 1):

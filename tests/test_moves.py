@@ -24,7 +24,6 @@ from lockstep_pool import fly_all, folder
 from groundstation.clock import run_virtual
 from groundstation.config import load_config
 from groundstation.director import direct_all
-from groundstation.fakes.actors import load_scenario
 from groundstation.moves import MoveError, segments_of
 from groundstation.planner import final_placement, goal_at, load_planner_config, plan_transition
 from groundstation.psl import parse

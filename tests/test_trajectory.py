@@ -186,7 +186,7 @@ def _tick(t: float, pose: tuple, actor: tuple, heading: float, camera: dict, scr
 
 
 def test_a_take_from_log_records_is_the_cameras_framing_round_its_subject():
-    from groundstation.framing.camera import Orientation, rollfree_aim
+    from groundstation.framing.camera import rollfree_aim
     from groundstation.trajectory import extract, to_toml
     cam = CONFIG.cameras["gimbal"]
     records = []
