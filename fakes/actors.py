@@ -401,6 +401,8 @@ def scenarios_from_raw(raw: Mapping) -> dict[str, Scenario]:
     """Every scenario of a parsed scenarios.toml; ``face = "B"`` turns to B's final spot."""
     out = {}
     for sname, st in raw.items():
+        if sname == "random":
+            continue  # the draw of random scenes (fakes/scenes.py), not a scene
         if not isinstance(st, Mapping) or not isinstance(st.get("actors"), Mapping):
             raise ConfigError(f"scenarios.toml: {sname}: needs an [{sname}.actors.NAME] table")
         built = {}
@@ -422,8 +424,7 @@ def scenarios_from_raw(raw: Mapping) -> dict[str, Scenario]:
     return out
 
 
-def load_scenarios(user_dir: str | Path | None = None) -> dict[str, Scenario]:
-    """The shipped scenarios.toml, with a user folder's file of the same name on top."""
+def _raw_scenarios(user_dir: str | Path | None) -> dict:
     from groundstation.config import _merge
     entry = defaults_dir().joinpath("scenarios.toml")
     try:
@@ -437,11 +438,25 @@ def load_scenarios(user_dir: str | Path | None = None) -> dict[str, Scenario]:
                 raw = _merge(raw, tomllib.loads(path.read_text(encoding="utf-8")))
             except tomllib.TOMLDecodeError as exc:
                 raise ConfigError(f"{path}: {exc}") from None
-    return scenarios_from_raw(raw)
+    return raw
+
+
+def load_scenarios(user_dir: str | Path | None = None) -> dict[str, Scenario]:
+    """The shipped scenarios.toml, with a user folder's file of the same name on top."""
+    return scenarios_from_raw(_raw_scenarios(user_dir))
 
 
 def load_scenario(name: str, user_dir: str | Path | None = None) -> Scenario:
+    """A scenario of scenarios.toml by name, or ``random:SEED``: a scene drawn in the
+    arena of ``arena.toml`` as ``[random]`` says (fakes/scenes.py)."""
+    from groundstation.fakes.scenes import random_scene, scene_draw_from_table, seed_of
+    seed = seed_of(name)
+    if seed is not None:
+        from groundstation.config import load_config
+        draw = scene_draw_from_table(_raw_scenarios(user_dir).get("random"))
+        return random_scene(seed, load_config(user_dir).arena, draw)
     all_ = load_scenarios(user_dir)
     if name not in all_:
-        raise ConfigError(f"scenarios.toml: no scenario {name!r} (known: {', '.join(sorted(all_))})")
+        raise ConfigError(f"scenarios.toml: no scenario {name!r} (known: {', '.join(sorted(all_))}, "
+                          "or random:SEED)")
     return all_[name]

@@ -277,6 +277,9 @@ class DroneLoop:
         self.yaw_target: float | None = None
         self.safety_state: Any = None
         self.safety_label = "ok"
+        self.safety_action = "fly"
+        #: the supervisor's landings and brakes while flying: (t s, "land" | "brake", reason)
+        self.interventions: list[tuple[float, str, str]] = []
         self.recording = False
         self.warnings: tuple[str, ...] = ()
         self.stats = Stats()
@@ -1620,6 +1623,10 @@ class Runtime:
                                              self.safety_config, self.config.arena)
         for ev in decision.events:
             self.event(d.name, ev.level, ev.message)
+        if decision.action in ("land", "brake") and decision.action != d.safety_action and d.phase == "flying":
+            # the station's own interventions, for the summary (a scene passes only without a landing)
+            d.interventions.append((t, decision.action, decision.reason))
+        d.safety_action = decision.action
         d.safety_label = decision.state
         return decision.action
 

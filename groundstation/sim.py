@@ -93,6 +93,12 @@ class Collector:
     ticks_on_air: int = 0
     ticks_on_air_in_frame: int = 0
     ticks_on_air_drone_seen: int = 0
+    #: held ticks (a shot's transition ended) and those with every subject in frame
+    ticks_steady: int = 0
+    ticks_steady_in_frame: int = 0
+    #: every sentence flown, in order: its own figures (:class:`ShotFigures`)
+    shots: list = field(default_factory=list)
+    _shot_of: dict = field(default_factory=dict)  # drone -> (the director's spec, its ShotFigures)
 
     def __call__(self, tel: Telemetry, rt: Runtime) -> None:
         self.t_first = tel.t if self.t_first is None else self.t_first
@@ -139,6 +145,11 @@ class Collector:
         if tel.shot and tel.in_frame is not None:
             self.ticks_with_shot += 1
             self.ticks_in_frame += bool(tel.in_frame)
+            held = tel.shot_progress is None or tel.shot_progress >= 1.0
+            if held:
+                self.ticks_steady += 1
+                self.ticks_steady_in_frame += bool(tel.in_frame)
+            self._shot_tick(tel, d, held)
             if len(rt.drone_loops) > 1 and d.camera_seen is not None:
                 self.crew = True
                 self._crew_view(tel, rt, d, world)
@@ -150,6 +161,17 @@ class Collector:
                 self.aim_errors.append(tel.aim_error_deg)
             if tel.plan_framing_error is not None:
                 self.plan_errors.append(tel.plan_framing_error)
+
+    def _shot_tick(self, tel: Telemetry, d: Any, held: bool) -> None:
+        """This tick in its sentence's own figures: a new sentence (the director's spec)
+        starts a new entry, the same words said again too."""
+        asked = d.spec_asked
+        mine = self._shot_of.get(tel.drone)
+        if mine is None or mine[0] is not asked:
+            mine = (asked, ShotFigures(tel.drone, tel.shot, tel.t))
+            self._shot_of[tel.drone] = mine
+            self.shots.append(mine[1])
+        mine[1].add(tel, held)
 
     def _crew_view(self, tel: Telemetry, rt: Runtime, d: Any, world: Any) -> None:
         """Whether this shot tick's image holds another drone, or one hides a subject."""
@@ -176,6 +198,38 @@ class Collector:
             self.ticks_moving_drone_in_frame += seen
 
 
+@dataclass
+class ShotFigures:
+    """One sentence as flown by one drone: from its first tick, its ticks, those held (its
+    transition ended) and their framing."""
+
+    drone: str
+    sentence: str
+    t: float
+    ticks: int = 0
+    steady_ticks: int = 0
+    steady_in_frame: int = 0
+    steady_errors: list = field(default_factory=list)
+    plan_errors: list = field(default_factory=list)
+
+    def add(self, tel: Telemetry, held: bool) -> None:
+        self.ticks += 1
+        if tel.plan_framing_error is not None:
+            self.plan_errors.append(tel.plan_framing_error)
+        if held:
+            self.steady_ticks += 1
+            self.steady_in_frame += bool(tel.in_frame)
+            if tel.framing_error is not None:
+                self.steady_errors.append(tel.framing_error)
+
+    def figures(self) -> dict:
+        return {"drone": self.drone, "sentence": self.sentence, "t": self.t, "ticks": self.ticks,
+                "steady_ticks": self.steady_ticks,
+                "in_frame_ratio_steady": self.steady_in_frame / self.steady_ticks if self.steady_ticks else None,
+                "framing_error_rms_steady": _rms(self.steady_errors),
+                "plan_framing_error_rms": _rms(self.plan_errors)}
+
+
 def _rms(xs: Sequence[float]) -> float | None:
     return math.sqrt(sum(x * x for x in xs) / len(xs)) if xs else None
 
@@ -191,6 +245,8 @@ def _figures(c: Collector) -> dict:
     """The figures of the flight a Collector saw (the whole crew's, or one drone's)."""
     return {
         "in_frame_ratio": (c.ticks_in_frame / c.ticks_with_shot) if c.ticks_with_shot else None,
+        # the same over the held ticks only (each shot's transition ended)
+        "in_frame_ratio_steady": (c.ticks_steady_in_frame / c.ticks_steady) if c.ticks_steady else None,
         "framing_error_rms": _rms(c.framing_errors),
         "framing_error_max": max(c.framing_errors) if c.framing_errors else None,
         # the shot held once its transition ended, and the camera's aim from where the drone is
@@ -230,6 +286,7 @@ def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
         figures = _figures(mine) if mine is not None else _figures(Collector(c.arena, c.actor_radius, c.rate_hz))
         pose = rt.world(rt.clock.now()).bodies.get(d.cfg.body)
         drones[name] = {**figures, "deadline_misses": d.stats.deadline_misses,
+                        "interventions": [[t, what, why] for t, what, why in d.interventions],
                         "jitter_p99_ms": _p99(d.stats.lateness) * 1000.0, "ticks": d.stats.ticks,
                         "closest_drones_m": dict(mine.closest) if mine is not None else {},
                         "phase": d.phase, "shot": d.sentence,
@@ -245,6 +302,11 @@ def summarize(c: Collector, rt: Runtime, speed: float) -> dict:
         "kept_up": kept_up,
         "safety_radius_m": c.actor_radius,
         "drones": drones,
+        # every sentence flown, by drone, in order: its ticks, its held ticks and their figures
+        "shots": [f.figures() for f in c.shots],
+        # the supervisor's own landings and brakes while flying (t, action, why), every drone
+        "interventions": sorted([t, d.name, what, why] for d in rt.drone_loops.values()
+                                for t, what, why in d.interventions),
         # live editing: the cuts, and the on-air drone's ticks (None before the first cut)
         "programme": {
             "cuts": len(rt.programme.cuts),
@@ -438,6 +500,7 @@ async def run_simulation(scenario: str, *, script: str | None, speed: float, see
                 await asyncio.gather(serving, return_exceptions=True)
         out = sim.summary()
         out["scenario"] = scenario
+        out["scene"] = sim.scenario.description
         out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message} for r in replies]
         if on_reply:
             for r in replies:
@@ -501,6 +564,7 @@ async def run_lockstep(scenario: str, *, script: str | None = None, seed: int = 
             finally:
                 injector.cancel()
             out = summarize(collector, rt, 1.0)
+            out["scene"] = sc.description
             out["replies"] = [{"line": r.line, "ok": r.ok, "message": r.message, "warnings": list(r.warnings)}
                               for r in replies]
             out["faults"] = answers
@@ -539,7 +603,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def format_summary(s: dict) -> str:
     def f(v, fmt):
         return "-" if v is None else format(v, fmt)
-    lines = [f"scenario {s.get('scenario', '?')}: {s['duration_s']:.1f} s at speed {s['speed']:g}",
+    lines = [f"scenario {s.get('scenario', '?')}: {s['duration_s']:.1f} s at speed {s['speed']:g}"]
+    if str(s.get("scenario", "")).startswith("random:") and s.get("scene"):
+        lines.append(f"  the scene: {s['scene']}")
+    lines += [
              f"  in frame {f(s['in_frame_ratio'], '.1%')} of the shot's ticks; framing error rms "
              f"{f(s['framing_error_rms'], '.3f')} max {f(s['framing_error_max'], '.3f')} (screen units), "
              f"{f(s.get('framing_error_rms_steady'), '.3f')} once each transition ended; aim error rms "
@@ -568,14 +635,23 @@ def run(args: argparse.Namespace) -> int:
     if args.list:
         for name, sc in scenarios.items():
             print(f"{name:10s} {sc.description}")
+        print(f"{'random:SEED':10s} a scene drawn from the seed: 1-3 actors standing or walking anywhere, "
+              "the drone at a corner, shots from the vocabulary ([random] of scenarios.toml)")
         return 0
     take = getattr(args, "file", None)
     if take is not None and not Path(take).is_file():
         print(f"error: {take}: no such file", file=sys.stderr)
         return 2
     if args.scenario not in scenarios:
-        print(f"error: --scenario {args.scenario!r}: no such scenario (known: {', '.join(scenarios)})", file=sys.stderr)
-        return 2
+        from groundstation.fakes.actors import load_scenario
+        try:  # random:SEED, a scene drawn for this arena (fakes/scenes.py)
+            load_scenario(args.scenario, args.config)
+        except ConfigError as exc:
+            if not args.scenario.startswith("random:"):
+                exc = ConfigError(f"--scenario {args.scenario!r}: no such scenario (known: {', '.join(scenarios)}, "
+                                  "or random:SEED)")
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     if not args.speed > 0:
         print(f"error: --speed must be positive, got {args.speed}", file=sys.stderr)
         return 2
@@ -640,6 +716,8 @@ async def _interactive(args: argparse.Namespace, log_path: Path, script: str | N
     from groundstation.operator import parse_script, run_prompt, run_script
     async with Simulation(args.scenario, speed=args.speed, seed=args.seed, config_dir=args.config,
                           log_path=log_path, interpolation=args.interpolation) as sim:
+        if args.scenario.startswith("random:"):
+            print(f"the scene: {sim.scenario.description}", flush=True)
         ui = None
         if ui_opts is not None:
             from groundstation.ui import serve_ui
@@ -653,6 +731,6 @@ async def _interactive(args: argparse.Namespace, log_path: Path, script: str | N
             if ui is not None:
                 ui.cancel()
                 await asyncio.gather(ui, return_exceptions=True)
-        print(format_summary({**sim.summary(), "scenario": args.scenario}))
+        print(format_summary({**sim.summary(), "scenario": args.scenario, "scene": sim.scenario.description}))
     print(f"flight log: {log_path}")
     return 0
