@@ -341,6 +341,10 @@ def _options(req: Request, fixed: Sequence[CrewMember], cfg: CrewConfig, arena: 
                 continue
             if pl.residual > worst:
                 continue
+            # members the safety rules move onto one placement (two actors' radii meeting)
+            # are one option: the limit counts distinct placements
+            if any(math.dist(pl.position, o.placement.position) < 0.05 for o in out):
+                continue
         # staying costs nothing more than the member itself; moving, a little per metre
         cost = member.cost + 0.5 * math.dist(pl.position, anchor) * (here is not None)
         if req.extra is not None:

@@ -127,6 +127,9 @@ class ArenaConfig:
     size: tuple[float, float, float]  # m
     geofence_margin: float  # m
     actor_radius: float  # m
+    #: m above the floor a drone flies its shots and holds at: the navigator's floor
+    #: (take-off and landing cross it; nothing else flies below it)
+    min_height: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -274,6 +277,7 @@ def _arena(raw: Mapping) -> ArenaConfig:
         size=tuple(_number(v, f"{f}: arena.size", positive=True) for v in size),
         geofence_margin=_number(_get(a, "geofence_margin", f"{f}: arena"), f"{f}: arena.geofence_margin"),
         actor_radius=_number(_get(s, "actor_radius", f"{f}: safety"), f"{f}: safety.actor_radius", positive=True),
+        min_height=_number(a.get("min_height", 0.5), f"{f}: arena.min_height"),
     )
 
 

@@ -83,8 +83,9 @@ def write_model(config_dir: str | Path, values: Mapping[str, float], table: str 
     from groundstation.config import ConfigError
 
     folder = Path(config_dir)
-    if not folder.is_dir():
+    if folder.exists() and not folder.is_dir():
         raise ConfigError(f"--config {folder}: not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
     path = folder / "control.toml"
     text = path.read_text(encoding="utf-8") if path.exists() else (
         "# Servo control of this vehicle (see the shipped control.toml for every key).\n")
@@ -152,6 +153,16 @@ def run(args: argparse.Namespace) -> int:
     or every value was refused."""
     from groundstation.flightlog import FlightLogError, read_log
 
+    if args.config is not None:
+        # the help promises control.toml "created or updated": a new folder is made now
+        # (a flight first loads its configuration from it)
+        folder = Path(args.config)
+        if folder.exists() and not folder.is_dir():
+            print(f"error: --config {folder}: not a folder", file=sys.stderr)
+            return 2
+        if not folder.exists():
+            folder.mkdir(parents=True)
+            print(f"created {folder}")
     if args.recording is not None:
         if args.log or args.fly:
             print("error: --recording fits a recording: no LOG and no --fly with it", file=sys.stderr)

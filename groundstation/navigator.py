@@ -37,13 +37,13 @@ up to ``escape_speed`` while a barrier needs more to keep clear of a walking act
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Collection, Mapping
+from typing import Callable, Collection, Mapping
 
 from groundstation.config import ArenaConfig, ConfigError, load_raw, number
 from groundstation.framing import vec
-from groundstation.safety import geofence_bounds
+from groundstation.safety import flight_bounds
 from groundstation.types import CameraGoal, NavSetpoint, Vec3, WorldState
 
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -80,6 +80,11 @@ class NavigatorConfig:
     min_separation: float = 1.5
     sidestep_speed: float = 0.5
     sidestep_range: float = 1.5
+    #: s between the setpoint and the drone's braking at a wall (the tick, the link, the
+    #: attitude loop: the supervisor's brake_reaction): a wall is approached no faster than
+    #: the setpoint can stop at it after that long, so the drone's own braking path ends
+    #: inside the geofence, not past it
+    fence_reaction: float = 0.25
     obstacles: tuple[Box, ...] = ()
 
     @property
@@ -91,6 +96,14 @@ class NavigatorConfig:
         """What the setpoint keeps beyond an actor's radius or a box (m): the margin, and
         the drone's tracking error about its setpoint, so the drone itself stays out."""
         return self.clearance_margin + self.tracking_margin
+
+
+def nav_bounds(arena: ArenaConfig, cfg: NavigatorConfig) -> tuple[Vec3, Vec3]:
+    """The volume the setpoints stay in (m): the flight volume (safety.flight_bounds: the
+    geofence, above arena.min_height). Its walls are approached no faster than a setpoint
+    can stop at them after ``fence_reaction`` (:func:`barriers`): the geofence is a hard
+    limit of motion, not a line the supervisor lands the drone at."""
+    return flight_bounds(arena)
 
 
 def _vec3(value, where: str) -> Vec3:
@@ -123,7 +136,7 @@ def navigator_config_from_table(table: Mapping) -> NavigatorConfig:
                 boxes.append(Box(low, high))
             kwargs[key] = tuple(boxes)
             continue
-        zero_ok = key in ("clearance_margin", "tracking_margin", "actor_speed", "sidestep_speed")
+        zero_ok = key in ("clearance_margin", "tracking_margin", "actor_speed", "sidestep_speed", "fence_reaction")
         kwargs[key] = number(value, f"{where}.{key}", positive=not zero_ok)
         if zero_ok and kwargs[key] < 0:
             raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
@@ -208,12 +221,14 @@ class Barrier:
     name: str
 
 
-def _approach_limit(gap: float, brake: float, dt: float) -> float:
+def _approach_limit(gap: float, brake: float, dt: float, reaction: float = 0.0) -> float:
     """Largest speed u (m/s) towards a boundary ``gap`` m away that can still stop at it
-    after this tick: u dt + u^2 / (2 a_b) = gap. Exact for the discrete steps (the next
-    tick's limit is at most a_b dt lower), about sqrt(2 a_b gap) far away, gap / dt near."""
+    after this tick and ``reaction`` s more: u (dt + reaction) + u^2 / (2 a_b) = gap. Exact
+    for the discrete steps (the next tick's limit is at most a_b dt lower), about
+    sqrt(2 a_b gap) far away, gap / dt near."""
     gap = max(0.0, gap - 1e-6)  # a micrometre short of the boundary: rounding stays outside
-    return brake * (math.sqrt(dt * dt + 2.0 * gap / brake) - dt)
+    lag = dt + reaction
+    return brake * (math.sqrt(lag * lag + 2.0 * gap / brake) - lag)
 
 
 def actor_reserve(speed: float, cfg: NavigatorConfig) -> float:
@@ -258,15 +273,15 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
     fastest = cfg.escape_speed if speed is None else min(cfg.escape_speed, speed)
     reach = fastest ** 2 / (2.0 * brake) + 2.0 * fastest * dt + 0.1
     out: list[Barrier] = []
-    lo, hi = geofence_bounds(arena)
+    lo, hi = nav_bounds(arena, cfg)
     for i in range(3):
         for sign, wall in ((1.0, lo[i]), (-1.0, hi[i])):
             gap = sign * (position[i] - wall)
             if gap < reach:
                 n = [0.0, 0.0, 0.0]
                 n[i] = sign
-                out.append(Barrier(tuple(n), -_approach_limit(gap, brake, dt), gap,  # type: ignore[arg-type]
-                                   "the geofence"))
+                out.append(Barrier(tuple(n), -_approach_limit(gap, brake, dt, cfg.fence_reaction),  # type: ignore[arg-type]
+                                   gap, "the geofence"))
     r = radius + cfg.keep_out
     for name in actors:
         pose = world.bodies.get(name)
@@ -511,7 +526,7 @@ def sidestep(position: Vec3, velocity: Vec3, desired: Vec3, goal: Vec3,
         # little while the drone slides round (across the line to the other drone it would
         # turn with the slide, and the choice flip back and forth).
         if bounds is None:
-            bounds = geofence_bounds(arena)
+            bounds = nav_bounds(arena, cfg)
         uh = math.hypot(u[0], u[1])
         across = (u[1] / uh, -u[0] / uh, 0.0) if uh > 1e-6 else (rx, ry, 0.0)
         need = math.sqrt(max(0.0, sphere * sphere - d[2] * d[2]))
@@ -571,18 +586,50 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
     ``state.t`` returns the state's own setpoint; a gap longer than ``cfg.max_dt`` is
     integrated as ``cfg.max_dt`` (with a warning).
     """
-    radius = arena.actor_radius if actor_radius is None else actor_radius
     names = tuple(actors) if actors is not None else tuple(getattr(goal.framing, "subjects", ()) or ())
+    return _step(state, tuple(map(float, goal.position)), lambda x: course_from(goal, x, world), world, t, cfg,
+                 arena, actor_radius, names, drones)
+
+
+def hold(state: NavigatorState, position: Vec3, course: float, world: WorldState, t: float,
+         cfg: NavigatorConfig, arena: ArenaConfig, actor_radius: float | None = None, *,
+         actors: Collection[str] = (), drones: Mapping[str, tuple[Vec3, Vec3]] | None = None) -> NavOutput:
+    """One tick of a hold (or a take-off climb) at ``position`` (m), facing ``course`` (rad):
+    the same arrival and the same barriers as :func:`navigate`, so a drone holding, or
+    climbing, gives way to an actor who walks at it and never leaves the flight volume
+    (a hold that sent its point straight to the controller let a walker walk into it)."""
+    g = tuple(map(float, position))
+    # a held point does not move: no goal velocity (a new hold point is no 'goal motion')
+    still = replace(state, goal_position=g, goal_velocity=_ZERO)  # type: ignore[arg-type]
+    return _step(still, g, lambda x: course, world, t, cfg, arena, actor_radius, tuple(actors), drones)
+
+
+def give_way(found: list[Barrier], limit: float, iterations: int = 80) -> Vec3:
+    """The slowest velocity (m/s, at most ``limit``) that meets every barrier: zero when
+    standing still is safe, else the least motion that keeps out of the way of an actor or
+    a drone closing in (what a braking drone should slow to, not a dead stop in a
+    walker's path)."""
+    halves = [lambda v, b=b: _half_space(v, b) for b in found]
+    if all(b.bound <= 0.0 for b in found):
+        return _ZERO
+    v = _dykstra(_ZERO, halves, lambda v: all(vec.dot(v, b.normal) >= b.bound - 1e-9 for b in found), iterations)
+    return _truncate(v, limit)
+
+
+def _step(state: NavigatorState, g: Vec3, course: Callable[[Vec3], float], world: WorldState, t: float,
+          cfg: NavigatorConfig, arena: ArenaConfig, actor_radius: float | None, names: tuple[str, ...],
+          drones: Mapping[str, tuple[Vec3, Vec3]] | None) -> NavOutput:
+    """The navigator's tick towards the point ``g`` (m): :func:`navigate` and :func:`hold`."""
+    radius = arena.actor_radius if actor_radius is None else actor_radius
     dt = t - state.t
     warnings: list[str] = []
     if dt <= 0.0:
-        sp = NavSetpoint(state.t, state.position, state.velocity, course_from(goal, state.position, world))
+        sp = NavSetpoint(state.t, state.position, state.velocity, course(state.position))
         return NavOutput(sp, _ZERO, state, ())
     if dt > cfg.max_dt:
         warnings.append(f"{dt:.3f} s since the last tick: integrated as {cfg.max_dt:.3f} s")
         dt = cfg.max_dt
     x, v = state.position, state.velocity
-    g = tuple(map(float, goal.position))
 
     # 1. The goal's velocity, from its finite difference, low-passed.
     if state.goal_position is None:
@@ -626,14 +673,17 @@ def navigate(state: NavigatorState, goal: CameraGoal, world: WorldState, t: floa
         who = ", ".join(dict.fromkeys(b.name for b in tight)) or "the limits"
         warnings.append(f"cannot keep clear of {who} within the speed and acceleration limits")
 
-    # 4. The setpoint, never outside the geofence: the barriers keep it in to rounding, and
-    # a rounding micrometre past a wall is put back on it (the velocity is left to the next
-    # tick's barrier, so no limit is broken by the correction).
+    # 4. The setpoint, never outside the flight volume (nav_bounds): the barriers keep it in
+    # to rounding, and a rounding micrometre past a wall is put back on it (the velocity is
+    # left to the next tick's barrier, so no limit is broken by the correction). A setpoint
+    # already outside (a drone taking off below the floor of the volume) is only kept from
+    # going further out.
     x_new = vec.add(x, vec.scale(v_new, dt))
-    lo, hi = geofence_bounds(arena)
+    lo, hi = nav_bounds(arena, cfg)
     if not all(lo[i] <= x_new[i] <= hi[i] for i in range(3)):
-        x_new = tuple(min(max(x_new[i], lo[i]), hi[i]) for i in range(3))  # type: ignore[assignment]
+        x_new = tuple(min(max(x_new[i], min(lo[i], x[i])), max(hi[i], x[i]))  # type: ignore[assignment]
+                      for i in range(3))
     accel = vec.scale(vec.sub(v_new, v), 1.0 / dt)
     new_state = NavigatorState(t, x_new, v_new, g, vg)  # type: ignore[arg-type]
-    sp = NavSetpoint(t, x_new, v_new, course_from(goal, x_new, world))
+    sp = NavSetpoint(t, x_new, v_new, course(x_new))
     return NavOutput(sp, accel, new_state, tuple(warnings))

@@ -43,12 +43,13 @@ from typing import Collection, Mapping
 
 from groundstation.config import ArenaConfig, ConfigError, load_raw, number
 from groundstation.framing import vec
-from groundstation.framing.camera import Camera, Orientation, project, rollfree_aim
+from groundstation.framing.camera import Camera, Orientation, project
+from groundstation.framing.constrained import Composition, Held, Space, aim as _aim_points, solve
 from groundstation.framing.placement import Placement, PlacementError, place
 from groundstation.framing.sphere import sphere_coords
 from groundstation.framing.toric import ToricCoords, screen_alpha, toric_coords, toric_position
 from groundstation.framing.vec import Vec
-from groundstation.safety import geofence_bounds
+from groundstation.safety import flight_bounds
 from groundstation.types import CameraGoal, Movement, Pose, ShotSpec, SubjectSpec, Transition as Cut, WorldState
 
 EASES = ("linear", "sine", "smoothstep")
@@ -97,6 +98,18 @@ class PlannerConfig:
     pan_rate_deg: float = 20.0
     track_step_deg: float = 30.0
     crane_step_deg: float = 15.0
+    #: goals stay this far (m) inside the geofence's walls and ceiling, and above
+    #: arena.min_height (safety.flight_bounds: the navigator's volume), so rounding never
+    #: puts one on the wrong side
+    fence_margin: float = 0.05
+    #: m: the constrained placement (framing.constrained) holds the best composition within
+    #: this of the exact placement as the safety rules move it (its projection into the
+    #: goal space): it follows that continuously, tick to tick, where the best composition
+    #: of the whole room could jump from one end of a wall to the other
+    placement_reach: float = 1.0
+    #: m: ... and moves at most this far a tick from the last tick's (50 Hz: 2.5 m/s, above
+    #: the navigator's speed, so the goal never holds the drone back and never jumps)
+    placement_step: float = 0.05
 
 
 def _check_tables(raw: Mapping) -> None:
@@ -422,47 +435,28 @@ def orbit_point(names: tuple[str, ...], screens: tuple[tuple[float, float], ...]
                         framed_height, pair, weight, max(vec.norm(d), 1e-3))
 
 
-def _horizontal_reach(centre: Vec, bearing: float, lo: Vec, hi: Vec) -> float:
-    """How far (m) from ``centre`` the geofence reaches along a horizontal ``bearing``."""
-    u = (math.cos(bearing), math.sin(bearing))
-    reach = math.inf
-    for i in range(2):
-        if u[i] > 1e-12:
-            reach = min(reach, (hi[i] - centre[i]) / u[i])
-        elif u[i] < -1e-12:
-            reach = min(reach, (lo[i] - centre[i]) / u[i])
-    return max(0.0, reach)
-
-
-def orbit_position(point: FramingPoint, poses: Mapping[str, Pose], arena: ArenaConfig, keep: float) -> Vec:
-    """Where an orbit point puts the camera. A wall in the way moves it in, horizontally;
-    where that would come nearer the main subject than ``keep`` (m, the safety radius
-    the goals keep) it climbs instead (a camera looks down more easily), at most to the
-    ceiling: what is left the safety rules push out."""
+def orbit_position(point: FramingPoint, poses: Mapping[str, Pose]) -> Vec:
+    """Where an orbit point puts the camera, walls or not: a wall in the way is the
+    constrained placement's to go round (:func:`_allowed`), continuously."""
     assert point.distance is not None
     m, o = poses[point.subjects[0]].position, poses[point.subjects[1]].position
     bearing = _orbit_frame(m, o) + point.profile
-    lo, hi = geofence_bounds(arena)
     d, e = point.distance, point.vertical
     horizontal, up = d * math.cos(e), d * math.sin(e)
-    reach = _horizontal_reach(m, bearing, lo, hi)
-    if horizontal > reach:
-        need = math.sqrt(max(0.0, min(d, keep) ** 2 - reach * reach))
-        horizontal, up = reach, max(up, min(need, hi[2] - m[2]))
-    p = (m[0] + horizontal * math.cos(bearing), m[1] + horizontal * math.sin(bearing), m[2] + up)
-    return tuple(min(hi[i], max(lo[i], p[i])) for i in range(3))  # type: ignore[return-value]  # rounding
+    return (m[0] + horizontal * math.cos(bearing), m[1] + horizontal * math.sin(bearing), m[2] + up)
 
 
 def _orbit_tick(start: FramingPoint, final: Placement, pf: FramingPoint, w: float, turn: int,
-                poses: Mapping[str, Pose], camera: Camera, arena: ArenaConfig,
-                keep: float) -> tuple[Placement, FramingPoint]:
+                poses: Mapping[str, Pose], camera: Camera) -> tuple[Placement, FramingPoint]:
     """The orbit's placement at blend weight ``w``: aimed at the blended screen positions,
     turned by ``w`` of the way to the shot's exact orientation, so it ends on ``final``."""
     assert pf.pair is not None
-    end = orbit_point(pf.subjects, pf.screen, pf.pair, final.position, poses, pf.framed_height)
+    order = [pf.subjects.index(n) for n in start.subjects]  # round the start's pivot (its first)
+    end = orbit_point(start.subjects, tuple(pf.screen[k] for k in order), pf.pair, final.position, poses,
+                      pf.framed_height)
     # Round the main subject's end (through a profile of pi), never through the pair.
     point = blend(start, end, w, turn or (1 if start.profile > 0.0 else -1))
-    position = orbit_position(point, poses, arena, keep)
+    position = orbit_position(point, poses)
     aim = _aim(camera, position, point.subjects, point.screen, poses)
     at_end = _aim(camera, final.position, point.subjects, pf.screen, poses)
     o = final.orientation
@@ -472,36 +466,51 @@ def _orbit_tick(start: FramingPoint, final: Placement, pf: FramingPoint, w: floa
     return placement_at(position, orientation, point, poses, camera), point
 
 
+def _orbit_pivot(start: FramingPoint, warnings: list[str], poses: Mapping[str, Pose], position: Vec,
+                 arena: ArenaConfig, cfg: PlannerConfig, actors: Collection[str]) -> tuple[FramingPoint, list[str]]:
+    """The subject the orbit goes round: the main one, unless the room leaves no way past
+    its far end (a wall closer behind it than its safety radius) and does past the other's."""
+    space = goal_space(poses, set(actors) | set(start.subjects), arena, cfg)
+
+    def passable(pivot: str, other: str) -> bool:
+        m, o = poses[pivot].position, poses[other].position
+        u = vec.sub(m, o)
+        h = math.hypot(u[0], u[1]) or 1e-9
+        keep = max(r for _, r in space.balls) + 0.05
+        z = min(space.hi[2], max(space.lo[2], m[2]))
+        return space.allows((m[0] + u[0] / h * keep, m[1] + u[1] / h * keep, z))
+
+    main, other = start.subjects
+    if passable(main, other) or not passable(other, main):
+        return start, warnings
+    turned = orbit_point((other, main), (start.screen[1], start.screen[0]), start.pair, position, poses,
+                         start.framed_height)
+    said = [w.replace(f"orbits {main!r}", f"orbits {other!r} (no room past {main!r}'s end)") for w in warnings]
+    return turned, said
+
+
 # ---------------------------------------------------------------------------
 # Safety: the nearest allowed placement
 # ---------------------------------------------------------------------------
 
 
-def _inside(lo: Vec, hi: Vec, p: Vec, tol: float = 1e-9) -> bool:
-    return all(lo[i] - tol <= p[i] <= hi[i] + tol for i in range(3))
-
-
-def _too_close(p: Vec, poses: Mapping[str, Pose], actors: Collection[str], radius: float,
-               extra: Mapping[str, float] | None = None) -> list[str]:
-    """The actors ``p`` is within ``radius`` (m) of, plus each one's ``extra`` (m)."""
+def goal_space(poses: Mapping[str, Pose], actors: Collection[str], arena: ArenaConfig, cfg: PlannerConfig,
+               extra: Mapping[str, float] | None = None) -> Space:
+    """Where goals may be: the flight volume ``cfg.fence_margin`` inside the geofence
+    (safety.flight_bounds), out of every actor's safety radius plus ``clearance_margin``
+    and its ``extra`` (m: a walking actor's reserve)."""
     extra = extra or {}
-    return [n for n in actors if n in poses and math.dist(p, poses[n].position) < radius + extra.get(n, 0.0) - 1e-9]
+    lo, hi = flight_bounds(arena, cfg.fence_margin)
+    radius = arena.actor_radius + cfg.clearance_margin
+    balls = tuple((poses[n].position, radius + extra.get(n, 0.0)) for n in sorted(actors) if n in poses)
+    return Space(lo, hi, balls)
 
 
 def _aim(camera: Camera, position: Vec, names: tuple[str, ...], screens: tuple[tuple[float, float], ...],
          poses: Mapping[str, Pose]) -> Orientation:
     """A roll-free orientation from ``position`` that puts the subjects (their midpoint,
-    for two) at the given screen positions (their mean)."""
-    ps = [poses[n].position for n in names]
-    target = tuple(sum(p[i] for p in ps) / len(ps) for i in range(3))
-    screen = (sum(s[0] for s in screens) / len(ps), sum(s[1] for s in screens) / len(ps))
-    mount = camera.mount
-    aim = None if mount.is_fixed else rollfree_aim(camera, position, target, screen)
-    if aim is None or not mount.allows(aim[1]):
-        wanted = aim[1] if aim is not None else (-0.5 * math.pi if target[2] < position[2] else 0.5 * math.pi)
-        aim = rollfree_aim(camera, position, target, screen, pitch=mount.clamp_pitch(wanted))
-    assert aim is not None
-    return Orientation(aim[0], aim[1], 0.0)
+    for two) at the given screen positions (their mean): framing.constrained.aim."""
+    return _aim_points(camera, position, [poses[n].position for n in names], screens)
 
 
 def placement_at(position: Vec, orientation: Orientation, point: FramingPoint,
@@ -532,152 +541,105 @@ def placement_at(position: Vec, orientation: Orientation, point: FramingPoint,
 
 
 def clear_position(position: Vec, poses: Mapping[str, Pose], actors: Collection[str], radius: float,
-                   arena: ArenaConfig, extra: Mapping[str, float] | None = None) -> Vec:
-    """The nearest point to ``position`` inside the geofence and outside every actor's
-    ``radius``: clamped into the geofence, then pushed out radially from the actor's eye
-    point; against a wall, out along the wall (the coordinates the wall fixed are kept).
-    A few rounds, for two actors near each other."""
-    lo, hi = geofence_bounds(arena)
-
-    def clamp(p: Vec) -> Vec:
-        return tuple(min(hi[i], max(lo[i], p[i])) for i in range(3))  # type: ignore[return-value]
-
-    p = clamp(position)
-    for _ in range(8):
-        close = _too_close(p, poses, actors, radius, extra)
-        if not close:
-            break
-        for name in close:
-            c = poses[name].position
-            d = vec.sub(p, c)
-            if vec.norm(d) < 1e-9:
-                d = (1e-9, 0.0, 0.0)
-            r = radius + (extra or {}).get(name, 0.0) + 1e-6
-            pushed = clamp(vec.add(c, vec.scale(d, r / vec.norm(d))))
-            if math.dist(pushed, c) < r:
-                # A wall stops the radial push: keep what the wall fixed, move along it.
-                fixed = [i for i in range(3) if pushed[i] in (lo[i], hi[i])]
-                free = [i for i in range(3) if i not in fixed]
-                dd = list(vec.sub(pushed, c))
-                left = r * r - sum(dd[i] ** 2 for i in fixed)
-                norm_free = math.sqrt(sum(dd[i] ** 2 for i in free))
-                if left > 0.0 and free:
-                    if norm_free < 1e-9:
-                        dd[free[0]], norm_free = 1e-9, 1e-9
-                    for i in free:
-                        dd[i] *= math.sqrt(left) / norm_free
-                pushed = clamp(vec.add(c, tuple(dd)))  # type: ignore[arg-type]
-            p = pushed
-    if _too_close(p, poses, actors, radius, extra):
-        # Jammed in a corner (three walls fix every coordinate): the nearest allowed point
-        # of a few hundred on the spheres of the actors in the way.
-        best = None
-        for name in _too_close(p, poses, actors, radius, extra):
-            r = radius + (extra or {}).get(name, 0.0) + 1e-6
-            c = poses[name].position
-            for q in (vec.add(c, vec.scale(u, r)) for u in _SPHERE):
-                if _inside(lo, hi, q, 0.0) and not _too_close(q, poses, actors, radius, extra):
-                    if best is None or math.dist(q, position) < math.dist(best, position):
-                        best = q
-        p = best if best is not None else p
-    return p
+                   arena: ArenaConfig, extra: Mapping[str, float] | None = None, fence_margin: float = 0.05) -> Vec:
+    """The nearest point to ``position`` inside the flight volume (``fence_margin`` inside
+    the geofence) and outside every actor's ``radius`` (plus its ``extra``): Space.project."""
+    extra = extra or {}
+    lo, hi = flight_bounds(arena, fence_margin)
+    balls = tuple((poses[n].position, radius + extra.get(n, 0.0)) for n in sorted(actors) if n in poses)
+    return Space(lo, hi, balls).project(position)
 
 
-def _fibonacci_sphere(n: int) -> tuple[Vec, ...]:
-    golden = math.pi * (3.0 - math.sqrt(5.0))
-    out = []
-    for i in range(n):
-        z = 1.0 - 2.0 * (i + 0.5) / n
-        r = math.sqrt(1.0 - z * z)
-        out.append((r * math.cos(golden * i), r * math.sin(golden * i), z))
-    return tuple(out)
+def composition_gap(h: Held) -> str:
+    """How far a held composition is from the asked one, in the director's words."""
+    parts = ["the subjects in frame" if h.in_frame else "NOT every subject in frame"]
+    if math.isfinite(h.screen_error):
+        parts.append(f"within {h.screen_error:.2f} of their screen positions")
+    if abs(h.size_ratio - 1.0) >= 0.02:
+        parts.append(f"framed {h.size_ratio:.2f}x {'wider' if h.size_ratio > 1.0 else 'tighter'}")
+    if h.turned_deg >= 2.0:
+        parts.append(f"seen {h.turned_deg:.0f} deg round from the asked side")
+    return ", ".join(parts)
 
 
-_SPHERE = _fibonacci_sphere(400)
+def _subject_radius(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: Mapping[str, Pose],
+                    camera: Camera, keep: Mapping[str, float], hint: Placement | None
+                    ) -> tuple[Placement, FramingPoint, list[str]]:
+    """A placement inside a subject's kept radius (``keep``, m per subject), moved on the
+    shot's own manifold, where the screen positions stay exact: one subject, out along its
+    ray (the same profile and vertical angle, a wider shot); two, along the torus (theta
+    into the interval where both are far enough, TECHNICAL_NOTES 2.7). Said."""
+    warnings: list[str] = []
+    if point.pair is None:
+        name = point.subjects[0]
+        d = math.dist(placement.position, poses[name].position)
+        if d < keep[name]:
+            grown = replace(point, framed_height=point.framed_height * keep[name] / max(d, 1e-6) * (1.0 + 1e-9))
+            moved = realize(grown, spec, poses, camera, hint)
+            walker = " and a walker's reserve" if keep[name] > min(keep.values()) + 1e-9 else ""
+            warnings.append(f"{spec.size.value} of {name!r} puts the camera {d:.2f} m from it, inside its "
+                            f"safety radius ({keep[name]:.2f} m with the margin{walker}): moved out along its "
+                            f"ray (framed {grown.framed_height / point.framed_height:.2f}x wider)")
+            return moved, grown, warnings
+        return placement, point, warnings
+    if point.distance is not None or placement.toric is None:
+        return placement, point, warnings
+    left, right = point.pair
+    toric = placement.toric
+    a, b = poses[left].position, poses[right].position
+    k = max(keep[left], keep[right]) * math.sin(toric.alpha) / math.dist(a, b)
+    if k < 1.0 and math.asin(k) <= 0.5 * (math.pi - toric.alpha):
+        beta_lo, beta_hi = math.asin(k) + 1e-6, math.pi - toric.alpha - math.asin(k) - 1e-6
+        beta = min(beta_hi, max(beta_lo, toric.beta))
+        if abs(beta - toric.beta) > 1e-12:
+            moved_point = replace(point, profile=2.0 * beta, vertical=toric.phi)
+            moved = realize(moved_point, spec, poses, camera, hint)
+            warnings.append(f"the camera would be {min(placement.distances.values()):.2f} m from an actor: moved "
+                            f"along the torus of {left!r} and {right!r} (theta {math.degrees(toric.theta):.1f} -> "
+                            f"{math.degrees(2 * beta):.1f} deg), keeping the screen positions")
+            return moved, moved_point, warnings
+    return placement, point, warnings
 
 
 def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: Mapping[str, Pose],
              camera: Camera, arena: ArenaConfig, cfg: PlannerConfig, actors: Collection[str],
-             hint: Placement | None, extra: Mapping[str, float] | None = None) -> tuple[Placement, list[str]]:
-    """The nearest allowed placement to ``placement`` (module docstring), and why it moved.
-    ``extra`` (m) per actor on top of the clearance: a walking actor's reserve."""
+             hint: Placement | None, extra: Mapping[str, float] | None = None,
+             warm: Vec | None = None, travel: float | None = None) -> tuple[Placement, list[str]]:
+    """The best allowed placement for ``point``: ``placement`` itself when it is allowed;
+    inside a subject's safety radius, moved on the shot's manifold (:func:`_subject_radius`:
+    the screen positions exact); and where that is still not allowed (a wall, another
+    actor), the composition nearest the asked one that a camera can hold from the goal space
+    (:func:`goal_space`; framing.constrained), searched from where the manifold put it (or
+    ``warm``, m): it moves with the exact placement, continuously. Said: how far from the
+    asked composition, and why. ``extra`` (m) per actor on top of the clearance: a walking
+    actor's reserve."""
     extra = extra or {}
-    radius = arena.actor_radius + cfg.clearance_margin
-    lo, hi = geofence_bounds(arena)
-    warnings: list[str] = []
     everyone = set(actors) | set(point.subjects)
-
-    def ok(p: Placement) -> bool:
-        return _inside(lo, hi, p.position) and not _too_close(p.position, poses, everyone, radius, extra)
-
-    if ok(placement):
-        return placement, warnings
-    current = placement
-    if point.pair is None:
-        name = point.subjects[0]
-        target = poses[name].position
-        d = math.dist(current.position, target)
-        keep = radius + extra.get(name, 0.0)
-        if d < keep:
-            grown = replace(point, framed_height=point.framed_height * keep / max(d, 1e-6) * (1.0 + 1e-9))
-            current = realize(grown, spec, poses, camera, hint)
-            why = (f"{arena.actor_radius:.2f} m safety radius" if keep == radius else
-                   f"{keep - cfg.clearance_margin:.2f} m a walking actor keeps (its safety radius and its reserve)")
-            warnings.append(f"{spec.size.value} of {name!r} puts the camera {d:.2f} m from it, inside the "
-                            f"{why}: camera moved out to "
-                            f"{math.dist(current.position, target):.2f} m along its ray (framed "
-                            f"{grown.framed_height:.2f} m high instead of {point.framed_height:.2f} m)")
-            point = grown
-        if not _inside(lo, hi, current.position):
-            ray = vec.sub(current.position, target)
-            dist = vec.norm(ray)
-            u = vec.scale(ray, 1.0 / dist)
-            reach = dist
-            for i in range(3):
-                if u[i] > 1e-12:
-                    reach = min(reach, (hi[i] - target[i]) / u[i])
-                elif u[i] < -1e-12:
-                    reach = min(reach, (lo[i] - target[i]) / u[i])
-            if keep <= reach < dist:
-                shrunk = replace(point, framed_height=point.framed_height * reach / dist * (1.0 - 1e-6))
-                candidate = realize(shrunk, spec, poses, camera, hint)
-                if ok(candidate):
-                    warnings.append(f"the camera would leave the geofence: moved in along its ray to "
-                                    f"{math.dist(candidate.position, target):.2f} m from {name!r} "
-                                    f"(framed {shrunk.framed_height:.2f} m high)")
-                    current = candidate
-    elif point.distance is None:
-        toric = current.toric
-        assert toric is not None
-        left, right = point.pair
-        a, b = poses[left].position, poses[right].position
-        length = math.dist(a, b)
-        alpha = toric.alpha
-        k = (radius + max(extra.get(left, 0.0), extra.get(right, 0.0))) * math.sin(alpha) / length
-        if k < 1.0 and math.asin(k) <= 0.5 * (math.pi - alpha):
-            beta_lo, beta_hi = math.asin(k) + 1e-6, math.pi - alpha - math.asin(k) - 1e-6
-            beta = min(beta_hi, max(beta_lo, toric.beta))
-            if abs(beta - toric.beta) > 1e-12:
-                moved = replace(point, profile=2.0 * beta, vertical=toric.phi)
-                candidate = realize(moved, spec, poses, camera, hint)
-                warnings.append(
-                    f"the camera would be {min(current.distances.values()):.2f} m from an actor: moved "
-                    f"along the torus of {left!r} and {right!r} (theta {math.degrees(toric.theta):.1f} -> "
-                    f"{math.degrees(2 * beta):.1f} deg), keeping the screen positions")
-                current = candidate
-        # Outside the geofence the torus offers no continuous way in (its far side can be
-        # metres beyond a wall): the clamp below is continuous, and re-aims the camera.
-    if not ok(current):
-        position = clear_position(current.position, poses, everyone, radius, arena, extra)
-        orientation = _aim(camera, position, point.subjects, point.screen, poses)
-        close = _too_close(current.position, poses, everyone, radius, extra)
-        why = (f"inside the safety radius of {', '.join(repr(n) for n in sorted(close))}" if close
-               else "outside the geofence")
-        warnings.append(f"no placement of the shot is allowed here (the camera would be {why}): camera "
-                        f"at ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}) instead, aimed at the "
-                        "subjects; the composition is degraded")
-        current = placement_at(position, orientation, point, poses, camera, current.warnings)
-    return current, warnings
+    space = goal_space(poses, everyone, arena, cfg, extra)
+    if space.allows(placement.position):
+        return placement, []
+    names = tuple(point.subjects)
+    order = sorted(n for n in everyone if n in poses)
+    radius = {n: r for n, (_, r) in zip(order, space.balls)}
+    close = [n for n in order if math.dist(placement.position, poses[n].position) < radius[n] - 1e-9]
+    exact = placement
+    moved, moved_point, warnings = _subject_radius(placement, point, spec, poses, camera, radius, hint)
+    if space.allows(moved.position):
+        return moved, warnings
+    comp = Composition(tuple(poses[n].position for n in names), tuple(point.screen), exact.position,
+                       orbit=point.manifold == "orbit")
+    h = solve(camera, comp, space, moved.position, cfg.placement_reach,
+              warm if warm is not None else hint.position if hint is not None else None, travel)
+    if close:
+        walkers = [n for n in close if extra.get(n, 0.0) > 0.0]
+        why = (f"inside the safety radius of {', '.join(repr(n) for n in close)}"
+               + (" and the reserve a walker keeps" if walkers else ""))
+    else:
+        why = "outside the geofence"
+    what = f"{spec.size.value} of {' and '.join(repr(n) for n in names)}" if spec.subjects else "the shot"
+    held = placement_at(h.position, h.orientation, moved_point, poses, camera, placement.warnings)
+    return held, [f"the exact {what} puts the camera {why}: the best the room allows is held instead "
+                  f"({composition_gap(h)})"]
 
 
 def final_placement(spec: ShotSpec, poses: Mapping[str, Pose], camera: Camera, cfg: PlannerConfig,
@@ -776,7 +738,7 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
     o = Orientation(vec.wrap(o0.yaw + w * turned(o0.yaw, o1.yaw, 0)),
                     camera.mount.clamp_pitch(o0.pitch + w * (o1.pitch - o0.pitch)), 0.0)
     radius = arena.actor_radius + cfg.clearance_margin
-    safe = clear_position(p, poses, set(tr.actors) | set(point.subjects), radius, arena)
+    safe = clear_position(p, poses, set(tr.actors) | set(point.subjects), radius, arena, None, cfg.fence_margin)
     warnings = []
     if math.dist(safe, p) > 1e-9:
         warnings.append(f"the straight line passes ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}), inside a safety "
@@ -786,12 +748,14 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
 
 def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
           arena: ArenaConfig, hint: Placement | None,
-          extra: Mapping[str, float] | None = None) -> tuple[Placement, FramingPoint, float, list[str]]:
+          extra: Mapping[str, float] | None = None,
+          ticking: bool = True) -> tuple[Placement, FramingPoint, float, list[str]]:
     if tr.move in ("pan", "tilt", "zoom"):
         return _aim_tick(tr, poses, t, camera, cfg, arena, extra)
     if tr.trajectory is not None:
         from groundstation.trajectory import flight_tick
         return flight_tick(tr, poses, t, camera, cfg, arena, hint, extra)
+    warm = hint  # the constrained placement starts from the last tick's
     if tr.start.manifold == "orbit":
         hint = None  # an orbit's placements are on the other side of the pair: no hint for its torus
     final = place(tr.spec, poses, camera, hint)
@@ -804,9 +768,10 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
         point = replace(pf, weight=w)
         placement, warnings = _linear_goal(tr, w, point, poses, camera, arena, cfg)
     elif tr.start.manifold == "orbit":
-        end, warnings = _allowed(final, pf, tr.spec, poses, camera, arena, cfg, tr.actors, hint, extra)
-        keep = arena.actor_radius + cfg.clearance_margin + 0.05
-        placement, point = _orbit_tick(tr.start, end, pf, w, tr.turn, poses, camera, arena, keep)
+        # the end, from where it was planned to be (a cold search every tick could jump)
+        end, warnings = _allowed(final, pf, tr.spec, poses, camera, arena, cfg, tr.actors, None, extra,
+                                 tr.end_position)
+        placement, point = _orbit_tick(tr.start, end, pf, w, tr.turn, poses, camera)
     else:
         start = tr.start
         if tr.pan_from is not None and t < tr.t0 + cfg.pan_in_s:
@@ -814,7 +779,8 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
         point = blend(start, pf, w, tr.turn)
         placement = realize(point, tr.spec, poses, camera, hint)
         warnings = list(placement.warnings)
-    placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, hint, extra)
+    placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, warm, extra,
+                               travel=cfg.placement_step if ticking else None)
     return placement, point, s, warnings + more
 
 
@@ -844,7 +810,8 @@ def _aim_tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camer
     w = ease(tr.ease, s)
     stub = _aim_stub(tr.spec, w)
     radius = arena.actor_radius + cfg.clearance_margin
-    position = clear_position(tr.start_position, poses, set(tr.actors) | set(stub.subjects), radius, arena, extra)
+    position = clear_position(tr.start_position, poses, set(tr.actors) | set(stub.subjects), radius, arena, extra,
+                              cfg.fence_margin)
     warnings = []
     if math.dist(position, tr.start_position) > 1e-9:
         warnings.append(f"an actor came within the safety radius of the {tr.move}'s camera position: the camera "
@@ -969,6 +936,8 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
     if kind == "zoom":
         return _plan_zoom(spec, poses, drone, orientation, camera, t0, cfg, names, move)
     start, warnings = recover(spec, poses, drone.position, orientation, camera, cfg.frame_margin)
+    if start.manifold == "orbit":
+        start, warnings = _orbit_pivot(start, warnings, poses, drone.position, arena, cfg, names)
     plan = None
     if kind in SPHERE_MOVES:
         assert move is not None
@@ -986,13 +955,13 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
         if seen.manifold == start.manifold and not any("behind" in w or "order" in w for w in seen_warnings):
             pan_from = seen
     final = place(spec, poses, camera)
-    draft = Transition(spec, mode, t0, t0 + 1.0, start, drone.position, orientation, final.position,
-                       final.orientation, 0.0, cfg.ease, names, turn)
+    # where the shot will be held: the exact placement, or the best the room allows (said)
+    allowed, held_note = _allowed(final, end_point(spec, final), spec, poses, camera, arena, cfg, names, None)
+    warnings += [w for w in held_note if w not in warnings]
+    draft = Transition(spec, mode, t0, t0 + 1.0, start, drone.position, orientation, allowed.position,
+                       allowed.orientation, 0.0, cfg.ease, names, turn)
     if plan is not None:
         draft = replace(draft, move=plan.kind, move_said=plan.said, move_asked=plan.asked)
-    if mode == "linear":
-        allowed, _ = _allowed(final, end_point(spec, final), spec, poses, camera, arena, cfg, names, None)
-        draft = replace(draft, end_position=allowed.position, end_orientation=allowed.orientation)
     if spec.transition is Cut.CUT:
         return replace(draft, tf=t0, warnings=tuple(warnings))
     # The realized world path, sampled at even steps of time through the ease: its length
@@ -1001,12 +970,17 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
     n = cfg.path_samples
     length, fastest, last, hint = 0.0, 0.0, drone.position, None
     for i in range(n + 1):
-        p, _, _, _ = _tick(draft, poses, t0 + i / n, camera, cfg, arena, hint)
+        p, _, _, _ = _tick(draft, poses, t0 + i / n, camera, cfg, arena, hint, ticking=False)
         step = math.dist(last, p.position)
         length += step
         if i > 0:
             fastest = max(fastest, step * n)  # m per unit of progress
         last, hint = p.position, p
+    # Where the allowed space has no continuous way (a walker's or a wall's radius closing
+    # a passage), the best placement jumps between two samples: that step is the
+    # navigator's to fly, at its own speed round the barriers, and is not allowed to time
+    # the whole move (an even path peaks at pi/2 its length per unit of progress, sine-eased).
+    fastest = min(fastest, 2.5 * length)
     if spec.duration_s is not None:
         duration = spec.duration_s
     else:

@@ -566,6 +566,10 @@ class DroneLoop:
                 except Exception as exc:  # noqa: BLE001 - the supervisor holds, then lands
                     self.failure = f"{type(exc).__name__}: {exc}"
                     command = setpoint = goal = None
+            if decision != "fly":
+                # the supervisor flies this tick, not the navigator: its reference starts
+                # again from the drone's estimate when flying resumes
+                self.nav_state = None
             if command is None and decision == "brake" and pose is not None:
                 command = self._brake_command(t, world, pose)
                 if self.estimator is not None:
@@ -666,12 +670,21 @@ class DroneLoop:
         """The supervisor's brake (safety.brake_attitude): a deceleration against the
         drone's tracked velocity, the tilt meant about the drone's measured heading, which
         is also the yaw sent (no turn while braking: the yaw loop may be what diverged);
-        zero climb (or the hover thrust over the tilt's cosine); level once it stands."""
+        zero climb (or the hover thrust over the tilt's cosine); level once it stands.
+        Not a dead stop in a walker's path: it slows to the least motion the navigator's
+        barriers allow (navigator.give_way), so an actor, a drone or a wall closing in
+        is given way to while braking."""
+        from groundstation.navigator import barriers, give_way
         from groundstation.safety import brake_attitude
+        st = self.station
         v = world.velocities.get(self.cfg.body, (0.0, 0.0, 0.0))
+        cfg = st.navigator_config
+        found = barriers(pose.position, world, st.actor_names(world), st.actor_radius, st.config.arena, cfg,
+                         self.control_config.dt, None, st.other_drones(self.name, world, t))
+        target = give_way(found, cfg.escape_speed)
         heading = pose.heading
-        roll, pitch = brake_attitude(v, heading, self.station.safety_config, self.control_config.g,
-                                     through=self.response.inverse)
+        roll, pitch = brake_attitude(v, heading, st.safety_config, self.control_config.g,
+                                     through=self.response.inverse, target=target)
         thrust = self._hover_thrust()
         if thrust is not None:
             thrust = min(1.0, thrust / max(0.5, math.cos(roll) * math.cos(pitch)))
@@ -713,11 +726,22 @@ class DroneLoop:
             sp, accel = self.reference(t)
             self.progress = None
             return replace(sp, t=t), accel, None
+        from groundstation.navigator import hold, initial_state, navigate
+        if self.nav_state is None:
+            est = self.estimator.state()
+            self.nav_state = initial_state(est.position, est.velocity, t)
         if self.transition is None:
-            sp = self.hold_at or hover_setpoint(t, self.estimator.state().position, self.estimator.state().course)
+            # a hold (or the take-off climb) is flown by the navigator too: its barriers
+            # keep the drone out of a walker's way and inside the flight volume
+            if self.hold_at is None:
+                est = self.estimator.state()
+                self.hold_at = hover_setpoint(t, est.position, est.course)
             self.progress = None
-            return replace(sp, t=t), (0.0, 0.0, 0.0), None
-        from groundstation.navigator import initial_state, navigate
+            nav = hold(self.nav_state, self.hold_at.position, self.hold_at.course, world, t, st.navigator_config,
+                       st.config.arena, st.actor_radius, actors=st.actor_names(world),
+                       drones=st.other_drones(self.name, world, t))
+            self.nav_state = nav.state
+            return nav.setpoint, nav.accel, None
         from groundstation.planner import goal_at
         from groundstation.navigator import walking_reserve
         prof = self.profile
@@ -734,9 +758,6 @@ class DroneLoop:
             self.warnings = tuple(out.warnings)
         if self.legs and out.progress >= 1.0:
             self._next_leg(t, world)
-        if self.nav_state is None:
-            est = self.estimator.state()
-            self.nav_state = initial_state(est.position, est.velocity, t)
         nav = navigate(self.nav_state, out.goal, world, t, st.navigator_config, st.config.arena, st.actor_radius,
                        actors=st.actor_names(world), drones=st.other_drones(self.name, world, t))
         if prof is not None:

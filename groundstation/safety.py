@@ -29,6 +29,19 @@ def geofence_bounds(arena: ArenaConfig) -> tuple[Vec, Vec]:
     return (-0.5 * sx + m, -0.5 * sy + m, 0.0), (0.5 * sx - m, 0.5 * sy - m, sz - m)
 
 
+def flight_bounds(arena: ArenaConfig, inset: float = 0.0) -> tuple[Vec, Vec]:
+    """(low corner, high corner) of the volume a drone flies its shots in, metres: the
+    geofence ``inset`` (m) further in from the walls and the ceiling, and from the floor
+    ``arena.min_height`` up (a drone on the floor neither frames nor escapes a walker).
+    The navigator keeps its setpoints in it with its ``tracking_margin`` as the inset (the
+    drone itself, about its setpoint, stays inside the geofence), the planner its goals
+    with a little more."""
+    lo, hi = geofence_bounds(arena)
+    top = hi[2] - inset
+    floor = min(arena.min_height, top)
+    return (lo[0] + inset, lo[1] + inset, floor), (hi[0] - inset, hi[1] - inset, top)
+
+
 def inside_geofence(arena: ArenaConfig, position: Vec) -> bool:
     lo, hi = geofence_bounds(arena)
     return all(lo[i] <= position[i] <= hi[i] for i in range(3))
@@ -175,16 +188,18 @@ def brake_conflict(position: Vec, velocity: Vec, actors: Mapping[str, Vec], cfg:
 
 
 def brake_attitude(velocity: Vec, heading: float, cfg: "SafetyConfig", g: float = 9.80665,
-                   through: "Callable[[tuple[float, float]], tuple[float, float]] | None" = None
-                   ) -> tuple[float, float]:
+                   through: "Callable[[tuple[float, float]], tuple[float, float]] | None" = None,
+                   target: Vec = (0.0, 0.0, 0.0)) -> tuple[float, float]:
     """(roll, pitch) (rad, aviation: roll right-side-down, pitch nose-up) of a level-height
-    braking command: the horizontal deceleration min(brake_accel, brake_gain |v|) (m/s^2)
-    against the horizontal ``velocity`` (m/s), in the frame of the drone's measured
-    ``heading`` (rad, ENU), pitch = atan(-a_forward / g), roll = atan(-a_left / g) (the
-    controller's convention, groundstation/control/feedback.py). Zero at rest. ``through``
-    maps the wanted world deceleration to the command that gives it on this plant
-    (groundstation/control/response.py: a mirrored plant is braked through its mirror)."""
-    vx, vy = velocity[0], velocity[1]
+    braking command: the horizontal acceleration min(brake_accel, brake_gain |v - v_t|)
+    (m/s^2) from the horizontal ``velocity`` (m/s) towards ``target`` (m/s: at rest, or the
+    least motion that keeps out of a walker's way, navigator.give_way), in the frame of the
+    drone's measured ``heading`` (rad, ENU), pitch = atan(-a_forward / g), roll =
+    atan(-a_left / g) (the controller's convention, groundstation/control/feedback.py).
+    Zero once at the target. ``through`` maps the wanted world acceleration to the command
+    that gives it on this plant (groundstation/control/response.py: a mirrored plant is
+    braked through its mirror)."""
+    vx, vy = velocity[0] - target[0], velocity[1] - target[1]
     speed = math.hypot(vx, vy)
     if not (speed > 0.0 and math.isfinite(speed) and math.isfinite(heading)):
         return 0.0, 0.0

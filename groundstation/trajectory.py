@@ -338,7 +338,7 @@ def _at(tr: Any, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: Any, 
         yaw = vec.wrap(o0.yaw + w * vec.wrap(key.yaw - o0.yaw))
         pitch = o0.pitch + w * (key.pitch - o0.pitch)
         radius = arena.actor_radius + cfg.clearance_margin
-        safe = clear_position(p, poses, tr.actors, radius, arena, extra)  # type: ignore[arg-type]
+        safe = clear_position(p, poses, tr.actors, radius, arena, extra, cfg.fence_margin)  # type: ignore[arg-type]
         warnings = [] if math.dist(safe, p) < 1e-9 else [
             f"the trajectory passes ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}), inside a safety radius or outside "
             "the geofence: pushed out"]

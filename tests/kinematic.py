@@ -18,6 +18,7 @@ from groundstation.framing.camera import Camera, Orientation, in_frame, project
 from groundstation.navigator import NavigatorConfig, initial_state, load_navigator_config, navigate
 from groundstation.planner import PlannerConfig, goal_at, load_planner_config, plan_transition
 from groundstation.psl import parse
+from groundstation.runtime import look_at
 from groundstation.types import Pose, WorldState
 
 #: (start time s, sentence) per scenario, and how long each runs (s).
@@ -91,6 +92,12 @@ def rehearse(name: str, mode: str = "framing", camera: Camera | None = None, dt:
         state = nav.state
         sp = nav.setpoint
         course, pitch = sp.course, out.goal.camera_pitch
+        if not camera.mount.is_fixed:
+            # a gimbal is aimed from where the drone is, as the runtime aims it (look_at)
+            targets = {n: out.goal.framing.screen_of(n) for n in (s.name for s in tr.spec.subjects)}
+            aim = look_at(camera, sp.position, world.bodies, targets)
+            if aim is not None:
+                pitch = camera.mount.clamp_pitch(aim.pitch)
         o = Orientation(course, pitch, 0.0)
         seen = {s.name: project(camera, sp.position, o, world.bodies[s.name].position) for s in tr.spec.subjects}
         wanted = {n: out.goal.framing.screen_of(n) for n in seen}

@@ -137,21 +137,24 @@ def test_alone_the_sentence_is_flown_unchanged():
 
 def test_a_drone_in_the_way_moves_the_camera_within_the_family_and_the_reply_says_so():
     s = spec("MS on A")  # no profile given: the camera may turn round A
-    nominal = final_placement(s, POSES, FIXED, PLANNER, ARENA, ["A", "B"])
+    # A alone (with B 2 m in front of A, the MS's placement is where both actors' radii
+    # meet: every member of the family near it is moved onto that one point)
+    poses = {"A": POSES["A"]}
+    nominal = final_placement(s, poses, FIXED, PLANNER, ARENA, ["A"])
     # another drone hovering on the camera's line to A, 1.6 m past it
-    ahead = vec.add(nominal.position, vec.scale(vec.unit(vec.sub(POSES["A"].position, nominal.position)), -1.6))
+    ahead = vec.add(nominal.position, vec.scale(vec.unit(vec.sub(poses["A"].position, nominal.position)), -1.6))
     blocker = CrewMember("D9", ahead)
     # (behind the camera: not in its image) -> stays
-    c = choose_placement(s, POSES, FIXED, [blocker], CREW, ARENA, PLANNER, separation=SEPARATION,
-                         actors=["A", "B"])
+    c = choose_placement(s, poses, FIXED, [blocker], CREW, ARENA, PLANNER, separation=SEPARATION,
+                         actors=["A"])
     assert c.free and c.spec is s
     # beyond A, in the image 30 deg right of A (the lens' half-angle is 42 deg)
-    look = vec.sub(POSES["A"].position, nominal.position)
+    look = vec.sub(poses["A"].position, nominal.position)
     bearing = math.atan2(look[1], look[0]) - math.radians(30.0)
     beyond = vec.add(nominal.position, (3.2 * math.cos(bearing), 3.2 * math.sin(bearing), 0.0))
     assert sphere_in_image(FIXED, nominal.position, nominal.orientation, beyond, CREW.drone_radius)
-    c = choose_placement(s, POSES, FIXED, [CrewMember("D9", beyond)], CREW, ARENA, PLANNER,
-                         separation=SEPARATION, actors=["A", "B"])
+    c = choose_placement(s, poses, FIXED, [CrewMember("D9", beyond)], CREW, ARENA, PLANNER,
+                         separation=SEPARATION, actors=["A"])
     assert c.free and c.spec is not s and "D9" in c.message and "family" in c.message
     assert not sphere_in_image(FIXED, c.placement.position, c.placement.orientation, beyond, CREW.drone_radius)
 

@@ -109,4 +109,4 @@ def test_a_walking_actor_is_framed_from_where_the_navigator_lets_the_drone_be():
     far = goal_at(tr, walking, 100.0, CAM, cfg, CFG.arena, walking=extra)
     assert math.dist(far.goal.position, actor.position) >= CFG.arena.actor_radius + cfg.clearance_margin + extra["A"] - 1e-6
     assert math.dist(far.goal.position, actor.position) > math.dist(near, actor.position) + 0.5
-    assert any("walking actor" in w for w in far.warnings), far.warnings
+    assert any("walker" in w for w in far.warnings), far.warnings

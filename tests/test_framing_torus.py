@@ -165,3 +165,20 @@ def test_a_hint_that_leads_to_another_root_falls_back_to_the_cold_solve():
     cold = place(spec, later, camera)
     warm = place(spec, later, camera, hint=before)
     assert warm.residual <= cold.residual * (1 + 1e-6) + 1e-9
+
+
+@pytest.mark.parametrize("between", [False, True])
+def test_two_targets_on_one_line_through_the_camera_still_give_an_aim(between):
+    # one actor hides the other (or the camera is between them): no plane of the rays,
+    # an orientation all the same (a tick that raised here was a failed tick, issue 25)
+    from groundstation.framing.camera import Camera, Mount
+    camera = Camera(math.radians(84.0), 16 / 9, Mount("gimbal", 0.0, math.radians(-89.0), math.radians(89.0)))
+    position = (0.0, 0.0, 1.6)
+    a = (2.0, 0.0, 1.6)
+    b = (-2.0, 0.0, 1.6) if between else (4.0, 0.0, 1.6)
+    o = exact_two_target_orientation(camera, position, a, b, (-1 / 3, 0.0), (1 / 3, 0.0))
+    right, forward, up = o.basis()
+    assert all(math.isfinite(c) for row in (right, forward, up) for c in row)
+    assert up[2] > 0.99  # no roll made up
+    if not between:
+        assert project(camera, position, o, a)[2] > 0.0  # looking at them

@@ -211,14 +211,16 @@ def test_log_errors_say_what_is_missing(synthetic):
 # --- refusing -----------------------------------------------------------------------
 
 
-def test_a_value_with_a_sigma_larger_than_itself_is_refused_and_the_rest_written():
+def test_a_value_with_a_sigma_larger_than_itself_is_refused_with_its_fit_and_the_rest_written():
     fits = {"climb": Fit("climb", "f", (Param("tau_climb", 10.0, 35.0, "s"), Param("k_climb", 4.9, 1.0)),
                          0.01, "m/s", 0.05, 100, 2),
             "yaw": Fit("yaw", "f", (Param("yaw_lag", 0.27, 0.01, "s"),), 0.3, "deg", 0.02, 100, 4),
             "tilt": Fit("tilt", "f", (Param("tau_tilt", 0.18, 0.01, "s"),), 0.3, "of the step", 0.6, 100, 4)}
     d = decide(fits)
-    assert d.values == {"k_climb": 4.9, "yaw_lag": 0.27}
+    # k_climb was fitted with the undetermined tau_climb: refused with it
+    assert d.values == {"yaw_lag": 0.27}
     assert "1-sigma 35 is larger than the value 10" in d.refused["tau_climb"]
+    assert "fitted together with tau_climb" in d.refused["k_climb"]
     assert "60 % of the response unexplained" in d.refused["tau_tilt"]
 
 
@@ -260,8 +262,12 @@ def test_write_model_and_the_config_loads(tmp_path):
     (tmp_path / "control.toml").write_text(TEXT)
     write_model(tmp_path, {"tau": 4.0, "k": 0.98}, table="ardupilot")
     assert load_control_config(tmp_path).tau == 2.0  # the user's [model] wins
+    # a folder not there yet is created (the help says control.toml is "created or updated")
+    path = write_model(tmp_path / "new" / "drone", {"tau": 1.0})
+    assert load_control_config(path.parent).tau == 1.0
+    (tmp_path / "file").write_text("")
     with pytest.raises(ConfigError, match="not a folder"):
-        write_model(tmp_path / "nope", {"tau": 1.0})
+        write_model(tmp_path / "file", {"tau": 1.0})
 
 
 # --- the command ----------------------------------------------------------------------
@@ -287,10 +293,11 @@ def test_command_fits_a_recording_into_its_autopilots_table(tmp_path):
 
 def test_command_fits_a_log(synthetic, tmp_path):
     log, _ = synthetic
-    r = gs(log, "--config", tmp_path)
+    out = tmp_path / "not-yet"
+    r = gs(log, "--config", out)
     assert r.returncode == 0, r.stderr
-    assert "wrote [model]" in r.stdout
-    assert load_control_config(tmp_path).yaw_lag == pytest.approx(0.3, abs=0.02)
+    assert f"created {out}" in r.stdout and "wrote [model]" in r.stdout
+    assert load_control_config(out).yaw_lag == pytest.approx(0.3, abs=0.02)
 
 
 def test_a_bad_recording_cell_names_file_line_and_column(tmp_path):

@@ -10,7 +10,8 @@ from hypothesis import given, settings, strategies as st
 
 from groundstation.config import ConfigError, load_config
 from groundstation.navigator import (
-    Box, NavigatorConfig, actor_reserve, initial_state, load_navigator_config, navigate,
+    Box, NavigatorConfig, actor_reserve, barriers, give_way, hold, initial_state, load_navigator_config,
+    navigate,
 )
 from groundstation.planner import FramingPoint
 from groundstation.safety import geofence_bounds
@@ -84,6 +85,37 @@ def test_a_goal_inside_an_actor_is_approached_to_the_barrier_only():
     keep = ARENA.actor_radius + NC.keep_out
     assert min(clearance) >= keep - 1e-9
     assert clearance[-1] == pytest.approx(keep + actor_reserve(0.0, NC), abs=0.02)
+
+
+def test_a_hold_gives_way_to_a_walker_and_comes_back():
+    # a drone holding at eye height; an actor walks straight through its point at 0.8 m/s
+    point = (0.0, 0.0, 1.6)
+    state = initial_state(point, (0.0, 0.0, 0.0), 0.0)
+    dt, t, closest = 0.02, 0.0, math.inf
+    keep = ARENA.actor_radius + NC.keep_out
+    while t < 16.0:
+        t += dt
+        eye = (-3.0 + 0.8 * t, 0.1, 1.6) if t < 7.5 else (3.0, 0.1, 1.6)
+        world = WorldState(t, {"A": Pose.from_heading(t, eye, 0.0)},
+                           velocities={"A": (0.8, 0.0, 0.0) if t < 7.5 else (0.0, 0.0, 0.0)})
+        out = hold(state, point, 0.0, world, t, NC, ARENA, actors=("A",))
+        state = out.state
+        closest = min(closest, math.dist(state.position, eye))
+    assert closest >= keep - 1e-6
+    # the walker gone past, the drone is back on its point (within the walker's reserve)
+    assert math.dist(state.position, point) < 0.05
+
+
+def test_give_way_is_rest_when_standing_is_safe_and_away_from_a_walker_when_not():
+    world = WorldState(0.0, {"A": Pose.from_heading(0.0, (0.0, 0.0, 1.6), 0.0)}, velocities={"A": (0.0, 0.0, 0.0)})
+    found = barriers((2.0, 0.0, 1.6), world, ("A",), ARENA.actor_radius, ARENA, NC, 0.02)
+    assert give_way(found, NC.escape_speed) == (0.0, 0.0, 0.0)
+    walking = WorldState(0.0, {"A": Pose.from_heading(0.0, (0.0, 0.0, 1.6), 0.0)}, velocities={"A": (0.8, 0.0, 0.0)})
+    near = (ARENA.actor_radius + NC.keep_out + 0.2, 0.0, 1.6)
+    found = barriers(near, walking, ("A",), ARENA.actor_radius, ARENA, NC, 0.02)
+    v = give_way(found, NC.escape_speed)
+    assert v[0] > 0.5 and abs(v[1]) < 1e-6  # retreats along the walk, at most its speed
+    assert all(v[0] * b.normal[0] + v[1] * b.normal[1] + v[2] * b.normal[2] >= b.bound - 1e-6 for b in found)
 
 
 def test_goal_behind_a_box_never_enters_it():

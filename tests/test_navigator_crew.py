@@ -15,14 +15,14 @@ from hypothesis import assume, given, settings, strategies as st
 
 from groundstation.config import ConfigError, load_config
 from groundstation.navigator import (
-    NavigatorConfig, initial_state, load_navigator_config, navigate, navigator_config_from_table, sidestep,
+    NavigatorConfig, initial_state, load_navigator_config, nav_bounds, navigate, navigator_config_from_table,
+    sidestep,
 )
-from groundstation.safety import geofence_bounds
 from groundstation.types import CameraGoal, WorldState
 
 ARENA = load_config().arena
 NC = load_navigator_config()
-LO, HI = geofence_bounds(ARENA)
+LO, HI = nav_bounds(ARENA, NC)  # where the setpoints fly: the geofence less the tracking margin
 EMPTY = WorldState(0.0, {})
 DT = 0.02  # s: 50 Hz
 SEPARATION = NC.min_separation  # 1.5 m, never less between two drones
@@ -131,7 +131,7 @@ def test_without_the_sidestep_they_wait_face_to_face():
 
 @pytest.mark.parametrize("n", [3, 4])
 def test_drones_swapping_across_a_circle_all_arrive(n):
-    r = 2.5  # m
+    r = 2.2  # m: the flight volume is 2.25 m either side of the room's middle in y
     starts = [(r * math.cos(2 * math.pi * k / n), r * math.sin(2 * math.pi * k / n), 1.5) for k in range(n)]
     goals = [(-x, -y, z) for x, y, z in starts]
     arrival, closest, _ = crew(starts, goals, 25.0)
@@ -143,7 +143,7 @@ def test_drones_swapping_across_a_circle_all_arrive(n):
 # Random pairs
 # ---------------------------------------------------------------------------
 
-point = st.tuples(st.floats(LO[0], HI[0]), st.floats(LO[1], HI[1]), st.floats(0.5, HI[2]))
+point = st.tuples(st.floats(LO[0], HI[0]), st.floats(LO[1], HI[1]), st.floats(LO[2], HI[2]))
 
 
 # Always the CI profile's fixed examples (conftest.py): a developer's run flies the same 40.

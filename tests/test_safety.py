@@ -483,9 +483,12 @@ def test_the_braking_rule_is_exactly_the_path_of_the_braking_drone(position, vel
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.tuples(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.just(0.0)), st.floats(-math.pi, math.pi))
-def test_the_brake_command_decelerates_against_the_velocity(velocity, heading):
-    roll, pitch = brake_attitude(velocity, heading, CFG)
+@given(st.tuples(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.just(0.0)), st.floats(-math.pi, math.pi),
+       st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.just(0.0)) | st.just((0.0, 0.0, 0.0)))
+def test_the_brake_command_decelerates_towards_its_target(velocity, heading, target):
+    # the target: rest, or the least motion that gives way to a walker (navigator.give_way)
+    roll, pitch = brake_attitude(velocity, heading, CFG, target=target)
+    velocity = tuple(velocity[k] - target[k] for k in range(3))
     g = 9.80665
     fwd, left = -g * math.tan(pitch), -g * math.tan(roll)  # the controller's convention, inverted
     ax = math.cos(heading) * fwd - math.sin(heading) * left
@@ -497,6 +500,7 @@ def test_the_brake_command_decelerates_against_the_velocity(velocity, heading):
     if speed > 1e-6:
         assert (ax * velocity[0] + ay * velocity[1]) / (a * speed) == pytest.approx(-1.0, abs=1e-9)
     assert brake_attitude((0.0, 0.0, 0.0), heading, CFG) == (0.0, 0.0)
+    assert brake_attitude(target, heading, CFG, target=target) == (0.0, 0.0)
 
 
 def hover_with(t: float, heading: float, setpoint, course: float, **kw) -> SupervisorInputs:

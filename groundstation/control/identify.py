@@ -440,20 +440,33 @@ class Decision:
 def decide(fits: Mapping[str, Fit], max_unexplained: float = MAX_UNEXPLAINED) -> Decision:
     """Accept each writable value unless its 1-sigma exceeds its magnitude (the data do not
     determine it) or its fit leaves more than ``max_unexplained`` of the response
-    unexplained (the model's form does not describe the vehicle)."""
+    unexplained (the model's form does not describe the vehicle).
+
+    The values of one fit are written or refused together: a gain fitted jointly with a
+    time constant the data do not determine is the other half of the same guess (a PX4
+    SIH flight refused tau and still wrote k = 0.41 against the shipped 0.98)."""
     values, refused = {}, {}
     for f in fits.values():
+        mine: dict[str, float] = {}
+        bad: dict[str, str] = {}
         for p in f.params:
             if not p.write:
                 continue
             if not math.isfinite(p.value) or not math.isfinite(p.sigma) or p.sigma > abs(p.value):
-                refused[p.key] = (f"1-sigma {p.sigma:.3g} is larger than the value {p.value:.3g} "
-                                  f"({f.model} fit: the steps do not determine it)")
+                bad[p.key] = (f"1-sigma {p.sigma:.3g} is larger than the value {p.value:.3g} "
+                              f"({f.model} fit: the steps do not determine it)")
             elif f.unexplained > max_unexplained:
-                refused[p.key] = (f"the {f.model} fit leaves {100 * f.unexplained:.0f} % of the response "
-                                  f"unexplained (more than {100 * max_unexplained:.0f} %: the form does not fit)")
+                bad[p.key] = (f"the {f.model} fit leaves {100 * f.unexplained:.0f} % of the response "
+                              f"unexplained (more than {100 * max_unexplained:.0f} %: the form does not fit)")
             else:
-                values[p.key] = p.value
+                mine[p.key] = p.value
+        if bad:
+            why = ", ".join(bad) + (" which is refused" if len(bad) == 1 else " which are refused")
+            for key in mine:
+                bad[key] = f"fitted together with {why} (the {f.model} fit)"
+            refused.update(bad)
+        else:
+            values.update(mine)
     return Decision(values, refused)
 
 

@@ -390,10 +390,23 @@ def elevation_for_pitch(camera: Camera, screen: tuple[float, float], pitch: floa
     return math.asin(max(-1.0, min(1.0, (math.sin(pitch) + rz * math.cos(pitch)) / r_len)))
 
 
-def two_target_frame(a: Vec, b: Vec) -> tuple[Vec, Vec, Vec]:
-    """TORIC's frame F(a, b) = [r f u] of two unit directions (a seen left of b)."""
-    f = vec.unit(vec.add(a, b))
-    u = vec.unit(vec.cross(b, a))
+def two_target_frame(a: Vec, b: Vec, up_sign: float = 1.0) -> tuple[Vec, Vec, Vec]:
+    """TORIC's frame F(a, b) = [r f u] of two unit directions (a seen left of b).
+
+    Two parallel directions (the camera on the line through both targets: one hides the
+    other) leave the plane of the rays undefined; then u is the vertical across f, up or
+    down by ``up_sign`` (the camera frame's own u, so no roll is made up), and two
+    opposite directions (the camera between them) look along the horizontal across them.
+    """
+    s = vec.add(a, b)
+    if vec.norm(s) < 1e-9:  # between the targets: any bisector; the level one across them
+        s = vec.cross(a, (0.0, 0.0, 1.0)) if abs(a[2]) < 0.9 else vec.cross(a, (1.0, 0.0, 0.0))
+    f = vec.unit(s)
+    n = vec.cross(b, a)
+    if vec.norm(n) < 1e-9:
+        up = (0.0, 0.0, 1.0) if abs(f[2]) < 0.9 else (1.0, 0.0, 0.0)
+        n = vec.scale(vec.sub(up, vec.scale(f, vec.dot(up, f))), 1.0 if up_sign >= 0.0 else -1.0)
+    u = vec.unit(vec.sub(n, vec.scale(f, vec.dot(n, f))))
     r = vec.cross(f, u)
     return r, f, u
 
@@ -406,12 +419,14 @@ def exact_two_target_orientation(camera: Camera, position: Vec, target_a: Vec, t
     the camera lies on the toric manifold of the two screen points; off it, the bisector
     and the plane of the two rays are still matched.
     """
-    wa = vec.unit(vec.sub(target_a, position))
-    wb = vec.unit(vec.sub(target_b, position))
+    wa, wb = vec.sub(target_a, position), vec.sub(target_b, position)
+    if vec.norm(wa) < 1e-9 or vec.norm(wb) < 1e-9:
+        raise ValueError(f"the camera at {tuple(round(c, 3) for c in position)} is on a target point: no aim")
+    wa, wb = vec.unit(wa), vec.unit(wb)
     ca = vec.unit(camera.ray(screen_a))
     cb = vec.unit(camera.ray(screen_b))
-    wr, wf, wu = two_target_frame(wa, wb)
     cr, cf, cu = two_target_frame(ca, cb)
+    wr, wf, wu = two_target_frame(wa, wb, up_sign=cu[2])
     # Column j of R is R e_j = F_w (F_c^T e_j) = F_w (row j of F_c).
     cols = []
     for j in range(3):

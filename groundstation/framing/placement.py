@@ -267,8 +267,8 @@ def _exact(pair: _Pair, camera: Camera, beta: float, phi: float) -> tuple[Vec, O
     c = _position(pair, beta, phi)
     wa = vec.unit(vec.sub(pair.a, c))
     wb = vec.unit(vec.sub(pair.b, c))
-    wr, wf, wu = two_target_frame(wa, wb)
     cr, cf, cu = pair.camera_frame
+    wr, wf, wu = two_target_frame(wa, wb, up_sign=cu[2])
     cols = [(wr[0] * cr[j] + wf[0] * cf[j] + wu[0] * cu[j],
              wr[1] * cr[j] + wf[1] * cf[j] + wu[1] * cu[j],
              wr[2] * cr[j] + wf[2] * cf[j] + wu[2] * cu[j]) for j in range(3)]
