@@ -13,9 +13,9 @@ from __future__ import annotations
 import bisect
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
 from groundstation.config import ConfigError, defaults_dir, number
 from groundstation.frames import wrap_pi
@@ -41,6 +41,9 @@ class ActorScript:
     #: m/s^2 a walk between stops starts and ends with (a person does not reach 1.5 m/s in
     #: one step); None: the speed changes at once, as the paper's scripted actors
     accel: float | None = None
+    #: an actor who turns towards a drone and walks at it (:class:`Chase`; the fake world
+    #: flies it, fakes/world.py): the tests' adversarial walker
+    chase: "Chase | None" = None
     _plan: "_Plan" = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
@@ -51,6 +54,59 @@ class ActorScript:
         if self.accel is not None and not self.accel > 0:
             raise ValueError(f"actor {self.name}: accel must be positive")
         object.__setattr__(self, "_plan", _Plan.build(self))
+
+
+@dataclass(frozen=True)
+class Chase:
+    """From ``after`` (s) on, for ``duration`` (s), the actor leaves their script, turns
+    towards the drone whose mocap body is ``body`` (at the script's ``turn_rate``) and walks
+    at it at ``speed`` (m/s) up to ``stop_at`` (m, horizontal) from it; then stands there,
+    facing it. Only a world that knows where the drone is can play it (fakes/world.py);
+    :func:`actor_pose` plays the script alone."""
+
+    body: str
+    after: float
+    duration: float
+    speed: float
+    stop_at: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.after >= 0.0 and self.duration > 0.0 and self.speed > 0.0 and self.stop_at >= 0.0):
+            raise ValueError(f"chase of {self.body}: after >= 0, duration and speed > 0, stop_at >= 0")
+
+
+class Chaser:
+    """The pose source of an actor with a :class:`Chase`: ``target()`` gives the drone's
+    position (m) when asked. Stateful (it integrates the walk), so poses are asked in time
+    order (a NatNet server's frames are)."""
+
+    def __init__(self, script: ActorScript, target: "Callable[[], tuple[float, float, float]]") -> None:
+        assert script.chase is not None
+        self.script, self.target = script, target
+        self._t: float | None = None
+        self._xy: Vec2 = (0.0, 0.0)
+        self._h = 0.0
+
+    def __call__(self, t: float) -> Pose:
+        s, c = self.script, self.script.chase
+        if t <= c.after:
+            return actor_pose(s, t)
+        if self._t is None:
+            p = actor_pose(s, c.after)
+            self._t, self._xy, self._h = c.after, (p.position[0], p.position[1]), p.heading
+        end = min(t, c.after + c.duration)
+        if end > self._t:
+            dt = end - self._t
+            tx, ty, _ = self.target()
+            dx, dy = tx - self._xy[0], ty - self._xy[1]
+            d = math.hypot(dx, dy)
+            if d > 1e-9:
+                self._h = _chase(self._h, math.atan2(dy, dx), s.turn_rate * dt)
+                # walks along the way it faces (a person turns, then walks), never past stop_at
+                step = min(c.speed * dt, max(0.0, d - c.stop_at)) * max(0.0, math.cos(wrap_pi(math.atan2(dy, dx) - self._h)))
+                self._xy = (self._xy[0] + step * math.cos(self._h), self._xy[1] + step * math.sin(self._h))
+            self._t = end
+        return Pose.from_heading(t, (self._xy[0], self._xy[1], s.eye_height), self._h)
 
 
 @dataclass(frozen=True)
@@ -297,7 +353,7 @@ _num = number  # one home for config number checks: groundstation.config
 
 def _actor(name: str, t: Mapping, where: str) -> tuple[ActorScript, str | None]:
     known = {"waypoints", "rounded_rectangle", "circle", "speed", "pause_s", "pauses", "loop", "heading_deg",
-             "final_heading_deg", "face", "turn_rate_deg", "eye_height", "start_delay", "accel"}
+             "final_heading_deg", "face", "turn_rate_deg", "eye_height", "start_delay", "accel", "chase"}
     for key in t:
         if key not in known:
             raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(sorted(known))})")
@@ -360,9 +416,26 @@ def _actor(name: str, t: Mapping, where: str) -> tuple[ActorScript, str | None]:
         turn_rate=math.radians(_num(t.get("turn_rate_deg", 180.0), f"{where}.turn_rate_deg", True)),
         eye_height=_num(t.get("eye_height", 1.6), f"{where}.eye_height", True),
         start_delay=_num(t.get("start_delay", 0.0), f"{where}.start_delay"),
-        accel=_num(t["accel"], f"{where}.accel", True) if "accel" in t else None)
+        accel=_num(t["accel"], f"{where}.accel", True) if "accel" in t else None,
+        chase=_chase_of(t["chase"], f"{where}.chase") if "chase" in t else None)
     face = t.get("face")
     return script, (str(face) if face is not None else None)
+
+
+def _chase_of(c: object, where: str) -> Chase:
+    """``chase = { body = "D1", after = 8.0, duration = 4.0, speed = 1.5, stop_at = 0.0 }``."""
+    if not isinstance(c, Mapping):
+        raise ConfigError(f"{where}: expected {{ body = \"D1\", after = s, duration = s, speed = m/s }}")
+    unknown = set(c) - {"body", "after", "duration", "speed", "stop_at"}
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r} (known: after, body, duration, speed, stop_at)")
+    for key in ("body", "after", "duration", "speed"):
+        if key not in c:
+            raise ConfigError(f"{where}: missing key {key!r}")
+    if not isinstance(c["body"], str):
+        raise ConfigError(f"{where}.body: expected a mocap body's name, got {c['body']!r}")
+    return Chase(c["body"], _num(c["after"], f"{where}.after"), _num(c["duration"], f"{where}.duration", True),
+                 _num(c["speed"], f"{where}.speed", True), _num(c.get("stop_at", 0.0), f"{where}.stop_at"))
 
 
 def _drones(sname: str, table: object) -> dict[str, DroneStart]:
@@ -416,9 +489,7 @@ def scenarios_from_raw(raw: Mapping) -> dict[str, Scenario]:
                 raise ConfigError(f"scenarios.toml: {sname}.actors.{aname}.face: no actor {other!r}")
             a, b = built[aname].waypoints[-1], built[other].waypoints[-1]
             s = built[aname]
-            built[aname] = ActorScript(s.name, s.waypoints, s.speed, s.pauses, s.loop, s.heading,
-                                       math.atan2(b[1] - a[1], b[0] - a[0]), s.turn_rate, s.eye_height,
-                                       s.start_delay, s.accel)
+            built[aname] = replace(s, final_heading=math.atan2(b[1] - a[1], b[0] - a[0]))
         out[sname] = Scenario(sname, str(st.get("description", "")), built, _drones(sname, st.get("drones")),
                               _script(sname, st.get("script", "")))
     return out
@@ -449,14 +520,22 @@ def load_scenarios(user_dir: str | Path | None = None) -> dict[str, Scenario]:
 def load_scenario(name: str, user_dir: str | Path | None = None) -> Scenario:
     """A scenario of scenarios.toml by name, or ``random:SEED``: a scene drawn in the
     arena of ``arena.toml`` as ``[random]`` says (fakes/scenes.py)."""
-    from groundstation.fakes.scenes import random_scene, scene_draw_from_table, seed_of
+    from groundstation.fakes.scenes import CHASE_PREFIX, chase_scene, random_scene, scene_draw_from_table, seed_of
     seed = seed_of(name)
     if seed is not None:
         from groundstation.config import load_config
         draw = scene_draw_from_table(_raw_scenarios(user_dir).get("random"))
         return random_scene(seed, load_config(user_dir).arena, draw)
+    seed = seed_of(name, CHASE_PREFIX)
+    if seed is not None:
+        from groundstation.config import load_config
+        from groundstation.navigator import load_navigator_config
+        draw = scene_draw_from_table(_raw_scenarios(user_dir).get("random"))
+        nav = load_navigator_config(user_dir)
+        return chase_scene(seed, load_config(user_dir).arena, draw, escape_speed=nav.escape_speed,
+                           actor_speed=nav.actor_speed)
     all_ = load_scenarios(user_dir)
     if name not in all_:
         raise ConfigError(f"scenarios.toml: no scenario {name!r} (known: {', '.join(sorted(all_))}, "
-                          "or random:SEED)")
+                          "or random:SEED, chase:SEED)")
     return all_[name]

@@ -25,6 +25,8 @@ from groundstation.config import ArenaConfig, ConfigError, number
 from groundstation.fakes.actors import ActorScript, DroneStart, Scenario, actor_pose, circle, rounded_rectangle
 
 PREFIX = "random:"
+#: ``chase:SEED``: the scene ``random:SEED`` with one actor who turns on the drone
+CHASE_PREFIX = "chase:"
 
 #: the vocabulary, as the PSL grammar spells it (groundstation/psl/psl.lark); sizes weighted
 #: towards the ones a director uses most
@@ -96,17 +98,17 @@ def scene_draw_from_table(table: Mapping | None) -> SceneDraw:
     return draw
 
 
-def seed_of(name: str) -> int | None:
-    """The seed of a ``random:SEED`` scenario name (None: not a random scene); a seed that
-    is not a whole number is a one-line error."""
-    if not name.startswith(PREFIX):
+def seed_of(name: str, prefix: str = PREFIX) -> int | None:
+    """The seed of a ``random:SEED`` (or ``chase:SEED``, ``prefix``) scenario name (None:
+    not such a scene); a seed that is not a whole number is a one-line error."""
+    if not name.startswith(prefix):
         return None
-    text = name[len(PREFIX):].strip()
+    text = name[len(prefix):].strip()
     try:
         seed = int(text)
     except ValueError:
         raise ConfigError(f"scenario {name!r}: the seed of a random scene must be a whole number "
-                          f"(random:SEED, e.g. random:7), got {text!r}") from None
+                          f"({prefix}SEED, e.g. {prefix}7), got {text!r}") from None
     if seed < 0:
         raise ConfigError(f"scenario {name!r}: the seed must not be negative")
     return seed
@@ -263,14 +265,46 @@ def random_scene(seed: int, arena: ArenaConfig, draw: SceneDraw | None = None) -
                       f"(last: {why[-1]})")
 
 
+def chase_scene(seed: int, arena: ArenaConfig, draw: SceneDraw | None = None, *, escape_speed: float = 2.0,
+                actor_speed: float = 0.8, body: str = "drone1") -> Scenario:
+    """``chase:SEED``: the scene ``random:SEED`` in which the first shot's subject, at a
+    moment drawn anywhere from the take-off to the last shot, turns towards the drone
+    (mocap ``body``) and walks at it for 2-8 s (fakes/actors.py :class:`Chase`): a walker
+    at their walking speed, drawn again up to the navigator's ``escape_speed`` (m/s); a
+    standing actor setting off at up to ``actor_speed`` (m/s), the most the navigator
+    keeps a reserve for. The tests' adversarial walker (the drone's every state: taking
+    off, holding, in a transition, on a held or moving shot, landing)."""
+    from dataclasses import replace
+    from groundstation.fakes.actors import Chase
+    draw = draw or SceneDraw()
+    base = random_scene(seed, arena, draw)
+    rng = random.Random(f"{CHASE_PREFIX}{seed}")
+    first = base.script.splitlines()[2]  # takeoff, wait, the first shot
+    words = first.split()
+    who = words[words.index("on") + 1] if "on" in words and words[words.index("on") + 1] in base.actors \
+        else sorted(base.actors)[0]
+    script = base.actors[who]
+    walking = len(script.waypoints) > 1
+    speed = round(rng.uniform(0.3, escape_speed if walking else actor_speed), 2)
+    end = 3.0 + 6.0 + draw.shots * draw.hold_s
+    after = round(rng.uniform(2.0, max(2.5, end - 4.0)), 1)
+    duration = round(rng.uniform(2.0, 8.0), 1)
+    chaser = replace(script, speed=speed if walking else script.speed, chase=Chase(body, after, duration, speed))
+    said = (f"; {who} {'walking' if walking else 'standing'} turns on the drone at {after:.1f} s and walks at it "
+            f"for {duration:.1f} s at {speed:.2f} m/s")
+    return replace(base, name=f"{CHASE_PREFIX}{seed}", description=base.description + said,
+                   actors={**base.actors, who: chaser})
+
+
 # --------------------------------------------------------------------------- the verdict
 
 
-def verdict(summary: Mapping) -> list[str]:
+def verdict(summary: Mapping, picture: bool = True) -> list[str]:
     """Why a flown scene fails (empty: it passes), from ``sim``'s summary: the station
-    landed a drone by itself, a drone came inside the safety radius or left the arena, the
-    subjects were in frame on less than 98 % of the held ticks, a sentence was refused, or a
-    shot flown got no steady figure (its transition never ended)."""
+    landed a drone by itself, a drone came inside the safety radius or left the arena (the
+    safety), and with ``picture`` the subjects were in frame on less than 98 % of the held
+    ticks, a sentence was refused, or a shot flown got no steady figure (its transition
+    never ended)."""
     out = []
     for t, drone, what, why in summary.get("interventions", []):
         if what == "land":
@@ -281,6 +315,8 @@ def verdict(summary: Mapping) -> list[str]:
         out.append(f"inside the safety radius: {closest:.2f} m from an actor's eye (radius {radius:.2f} m)")
     if summary.get("left_arena"):
         out.append("left the arena")
+    if not picture:
+        return out
     ratio = summary.get("in_frame_ratio_steady")
     if ratio is not None and ratio < 0.98:
         out.append(f"subjects in frame on {ratio:.1%} of the held ticks")

@@ -34,7 +34,7 @@ import sys
 from dataclasses import replace
 from typing import Callable
 
-from groundstation.fakes.actors import Scenario, load_scenario
+from groundstation.fakes.actors import Chaser, Scenario, load_scenario
 from groundstation.types import PoseFrame
 from groundstation.fakes.natnet import NatNetServer
 from groundstation.fakes.sitl import Sitl
@@ -117,6 +117,14 @@ class World:
         sources: dict[str, Callable[..., Pose]] = {}
         actors = (take_sources(take, {d.body for d in scenario.drones.values()}) if take is not None
                   else scenario.sources())
+        by_body = {d.body: self.sitls[n] for n, d in scenario.drones.items()}
+        for name, script in (scenario.actors.items() if take is None else ()):
+            if script.chase is not None:
+                if script.chase.body not in by_body:
+                    raise ValueError(f"actor {name}: chases {script.chase.body!r}, no drone of the scene "
+                                     f"(bodies: {', '.join(by_body) or 'none'})")
+                sitl = by_body[script.chase.body]
+                actors[name] = Chaser(script, lambda s=sitl: s.truth().position)
         for name, fn in actors.items():
             sources[name] = self._faulty(name, fn)
         rng = random.Random(seed * 104729 + 7)

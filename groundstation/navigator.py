@@ -77,6 +77,10 @@ class NavigatorConfig:
     max_dt: float = 0.2
     actor_speed: float = 0.8
     escape_speed: float = 2.0
+    #: m/s^2: the acceleration a flight from an actor may use when max_accel cannot keep
+    #: clear (an actor setting off at the drone faster than actor_speed); within the
+    #: controller's tilt limit (20 deg: 3.6 m/s^2)
+    escape_accel: float = 3.0
     min_separation: float = 1.5
     sidestep_speed: float = 0.5
     sidestep_range: float = 1.5
@@ -146,6 +150,9 @@ def navigator_config_from_table(table: Mapping) -> NavigatorConfig:
     if cfg.escape_speed < cfg.max_speed:
         raise ConfigError(f"{where}.escape_speed: must be at least max_speed ({cfg.max_speed}), "
                           f"got {cfg.escape_speed}")
+    if cfg.escape_accel < cfg.max_accel:
+        raise ConfigError(f"{where}.escape_accel: must be at least max_accel ({cfg.max_accel}), "
+                          f"got {cfg.escape_accel}")
     return cfg
 
 
@@ -368,9 +375,11 @@ def _dykstra(start: Vec3, sets, feasible, iterations: int) -> Vec3:
 
 
 def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: NavigatorConfig,
-                  dt: float, iterations: int = 40, speed_limit: float | None = None) -> tuple[Vec3, bool]:
+                  dt: float, iterations: int = 40, speed_limit: float | None = None,
+                  accel_limit: float | None = None) -> tuple[Vec3, bool]:
     """The velocity nearest ``desired`` that meets every barrier, the speed limit
-    (``speed_limit``, default ``cfg.max_speed``) and the acceleration limit from ``current``.
+    (``speed_limit``, default ``cfg.max_speed``) and the acceleration limit from ``current``
+    (``accel_limit``, default ``cfg.max_accel``).
 
     Dykstra's projections onto the intersection give a candidate that meets the limits;
     when the barriers are not met to rounding (a thin intersection converges slowly), the
@@ -380,7 +389,7 @@ def safe_velocity(desired: Vec3, current: Vec3, found: list[Barrier], cfg: Navig
     point is out of the acceleration limit's reach (then the limits are kept and the
     barriers are not).
     """
-    dv = cfg.max_accel * dt
+    dv = (cfg.max_accel if accel_limit is None else accel_limit) * dt
     vmax = cfg.max_speed if speed_limit is None else speed_limit
     speed = lambda v: _ball(v, _ZERO, vmax)  # noqa: E731
     accel = lambda v: _ball(v, current, dv)  # noqa: E731
@@ -544,6 +553,61 @@ def sidestep(position: Vec3, velocity: Vec3, desired: Vec3, goal: Vec3,
     return (sx * k, sy * k, 0.0)
 
 
+def round_actors(position: Vec3, desired: Vec3, goal: Vec3, world: WorldState, actors: Collection[str],
+                 radius: float, found: list[Barrier], arena: ArenaConfig, cfg: NavigatorConfig) -> Vec3:
+    """The lateral velocity (m/s) that takes the drone round an actor standing in its way
+    to the goal: a barrier only brakes, and a drone whose goal lay beyond an actor standing
+    near a wall slid up the actor's sphere to the ceiling and stayed there (random:2).
+
+    An actor counts when its barrier in ``found`` brakes ``desired`` and the goal lies
+    beyond it along ``desired`` (a goal just behind it is reached round one side: no
+    circling); the drone goes round it horizontally, to the right of the way to the goal
+    unless the geofence leaves no room there at the drone's height and more on the left,
+    at up to ``cfg.sidestep_speed`` (full when the actor is squarely in the way), the whole
+    avoidance its own (an actor does not step aside). Zero when no actor counts."""
+    top = cfg.sidestep_speed
+    speed = vec.norm(desired)
+    if top <= 0.0 or speed < 1e-6:
+        return _ZERO
+    u = vec.scale(desired, 1.0 / speed)
+    uh = math.hypot(u[0], u[1])
+    if uh < 1e-6:
+        return _ZERO  # straight up or down: the barrier's slide is round it already
+    across = (u[1] / uh, -u[0] / uh, 0.0)
+    braking = {b.name for b in found if vec.dot(desired, b.normal) < b.bound - 1e-9}
+    bounds = None
+    sx = sy = 0.0
+    for name in actors:
+        if repr(name) not in braking:
+            continue
+        pose = world.bodies.get(name)
+        if pose is None:
+            continue
+        p = pose.position
+        d = vec.sub(p, position)
+        along = vec.dot(d, u)
+        sphere = radius + cfg.keep_out + actor_reserve(vec.norm(world.velocities.get(name, _ZERO)), cfg)
+        miss = math.sqrt(max(0.0, vec.dot(d, d) - along * along))
+        beyond = vec.dot(vec.sub(goal, position), u) - along
+        if along <= 0.0 or miss >= sphere or beyond <= 0.0:
+            continue
+        if bounds is None:
+            bounds = nav_bounds(arena, cfg)
+        need = math.sqrt(max(0.0, sphere * sphere - d[2] * d[2]))
+        side = across
+        right = _room(p, across, *bounds)
+        if right < need and _room(p, (-across[0], -across[1], 0.0), *bounds) > right:
+            side = (-across[0], -across[1], 0.0)
+        weight = min(1.0, 2.0 * (1.0 - miss / sphere)) * min(1.0, beyond / sphere)
+        sx += weight * side[0]
+        sy += weight * side[1]
+    n = math.hypot(sx, sy)
+    if n < 1e-12:
+        return _ZERO
+    k = top * min(1.0, n) / n
+    return (sx * k, sy * k, 0.0)
+
+
 # ---------------------------------------------------------------------------
 # The loop
 # ---------------------------------------------------------------------------
@@ -650,8 +714,8 @@ def _step(state: NavigatorState, g: Vec3, course: Callable[[Vec3], float], world
     desired = _truncate(desired, cfg.max_speed)
 
     # 3. Avoid, with priority: project onto the barriers and the limits.
-    # no velocity this tick can be faster than the present one plus max_accel x dt
-    found = barriers(x, world, names, radius, arena, cfg, dt, vec.norm(v) + cfg.max_accel * dt, drones)
+    # no velocity this tick can be faster than the present one plus escape_accel x dt
+    found = barriers(x, world, names, radius, arena, cfg, dt, vec.norm(v) + cfg.escape_accel * dt, drones)
     if drones:
         # another drone in the way: pass it on the right (both do), not brake before it
         side = sidestep(x, v, desired, g, drones, found, arena, cfg)  # type: ignore[arg-type]
@@ -664,13 +728,24 @@ def _step(state: NavigatorState, g: Vec3, course: Callable[[Vec3], float], world
                 if b.name in labels and vec.dot(desired, b.normal) < b.bound:
                     desired = _half_space(desired, b)
             desired = _truncate(vec.add(desired, side), cfg.max_speed)
+    if names:
+        # an actor standing in the way to the goal: round it, not up its sphere
+        side = round_actors(x, desired, g, world, names, radius, found, arena, cfg)
+        if side != _ZERO:
+            desired = _truncate(vec.add(desired, side), cfg.max_speed)
     v_new, met = safe_velocity(desired, v, found, cfg, dt)
     if not met and cfg.escape_speed > cfg.max_speed:
         # An actor walking at the drone faster than max_speed: flee up to escape_speed.
         v_new, met = safe_velocity(desired, v, found, cfg, dt, speed_limit=cfg.escape_speed)
+    if not met and cfg.escape_accel > cfg.max_accel:
+        # ... and one setting off at it faster than actor_speed (or a wall and an actor
+        # closing in at once): with up to escape_accel too.
+        v_new, met = safe_velocity(desired, v, found, cfg, dt, speed_limit=cfg.escape_speed,
+                                   accel_limit=cfg.escape_accel)
     if not met:
         tight = sorted((b for b in found if vec.dot(v_new, b.normal) < b.bound - 1e-6), key=lambda b: b.gap)
-        who = ", ".join(dict.fromkeys(b.name for b in tight)) or "the limits"
+        # a wedge's name is its two sides' ("'A' and the geofence"): each named once
+        who = ", ".join(dict.fromkeys(part for b in tight for part in b.name.split(" and "))) or "the limits"
         warnings.append(f"cannot keep clear of {who} within the speed and acceleration limits")
 
     # 4. The setpoint, never outside the flight volume (nav_bounds): the barriers keep it in

@@ -156,16 +156,26 @@ class FollowedHeading:
     heading: float
 
 
-def follow_heading(prev: FollowedHeading | None, t: float, heading: float, cfg: PlannerConfig) -> FollowedHeading:
+def follow_heading(prev: FollowedHeading | None, t: float, heading: float, cfg: PlannerConfig,
+                   distance: float | None = None) -> FollowedHeading:
     """The next followed heading: the subject's ``heading`` (rad) low-passed over
     ``cfg.profile_tau`` and rate-limited to ``cfg.profile_rate_deg``, the short way round.
-    None (a new subject) starts on the heading itself."""
+    None (a new subject) starts on the heading itself.
+
+    ``distance`` (m): how far the camera is from the subject. A profile turns the camera
+    round the subject with the heading, at distance x rate: the rate is also limited to
+    ``cfg.max_goal_speed`` / distance, what the drone can fly (a walker circling at
+    0.95 m/s turned a full shot's camera at 3.5 m round the room faster than it could go,
+    and the goal whipped from wall to wall)."""
     if prev is None or t <= prev.t:
         return FollowedHeading(t, heading) if prev is None else prev
     dt = t - prev.t
     err = vec.wrap(heading - prev.heading)
     step = err * min(1.0, dt / cfg.profile_tau) if cfg.profile_tau > 0.0 else err
-    limit = math.radians(cfg.profile_rate_deg) * dt
+    rate = math.radians(cfg.profile_rate_deg)
+    if distance is not None and distance > 1e-6:
+        rate = min(rate, cfg.max_goal_speed / distance)
+    limit = rate * dt
     step = max(-limit, min(limit, step))
     return FollowedHeading(t, vec.wrap(prev.heading + step))
 

@@ -205,6 +205,10 @@ def axis_angle_deg(a: Orientation, b: Orientation) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, dot))))
 
 
+#: s a navigator warning must be gone before it is said again (groundstation/navigator.py)
+NAV_WARNING_QUIET = 1.0
+
+
 def hover_setpoint(t: float, position: Vec3, course: float) -> NavSetpoint:
     """Stay at ``position`` (m) facing ``course`` (rad)."""
     return NavSetpoint(t, position, (0.0, 0.0, 0.0), course)
@@ -269,6 +273,10 @@ class DroneLoop:
         self._zoom_refused = False
         self.transition: Any = None
         self.nav_state: Any = None
+        #: the navigator's warnings, when each was last seen (s): said once an episode
+        self._nav_said: dict[str, float] = {}
+        #: the supervisor's brake slows the drone to this (m/s, navigator.give_way)
+        self.brake_target: Vec3 | None = None
         self.hold_at: NavSetpoint | None = None
         self.last_command: AttitudeCommand | None = None
         self.last_setpoint: NavSetpoint | None = None
@@ -682,6 +690,7 @@ class DroneLoop:
         found = barriers(pose.position, world, st.actor_names(world), st.actor_radius, st.config.arena, cfg,
                          self.control_config.dt, None, st.other_drones(self.name, world, t))
         target = give_way(found, cfg.escape_speed)
+        self.brake_target = target
         heading = pose.heading
         roll, pitch = brake_attitude(v, heading, st.safety_config, self.control_config.g,
                                      through=self.response.inverse, target=target)
@@ -741,6 +750,7 @@ class DroneLoop:
                        st.config.arena, st.actor_radius, actors=st.actor_names(world),
                        drones=st.other_drones(self.name, world, t))
             self.nav_state = nav.state
+            self._say_navigator(t, nav.warnings)
             return nav.setpoint, nav.accel, None
         from groundstation.planner import goal_at
         from groundstation.navigator import walking_reserve
@@ -763,7 +773,22 @@ class DroneLoop:
         if prof is not None:
             _lap(prof, "navigator", t0)
         self.nav_state = nav.state
+        self._say_navigator(t, nav.warnings)
         return nav.setpoint, nav.accel, out.goal
+
+    def _say_navigator(self, t: float, warnings: tuple[str, ...]) -> None:
+        """The navigator's warnings as the drone's events: "cannot keep clear of 'A'" comes
+        the tick its barrier cannot be met, before the radius is crossed (an actor setting
+        off at the drone faster than the navigator plans for). Each said once, and again
+        only after it was gone for NAV_WARNING_QUIET s."""
+        said = self._nav_said
+        for w in warnings:
+            if t - said.get(w, -math.inf) > NAV_WARNING_QUIET:
+                self.station.event(self.name, "warning", w)
+            said[w] = t
+        if len(said) > 32:
+            for w in [w for w, at in said.items() if t - at > NAV_WARNING_QUIET]:
+                del said[w]
 
     def _zoom_lens(self, t: float, goal: Any) -> None:
         """A zoom move's lens (goal.framing.zoom): the camera's field of view from now on,
@@ -825,10 +850,14 @@ class DroneLoop:
         from groundstation.planner import as_planned, follow_heading
         cfg = self.station.planner_config
         heads = {}
+        # where the camera is (its goal, else the drone): a profile turns it round the subject
+        here = self.last_goal.position if self.last_goal is not None else \
+            (self.estimator.state().position if self.estimator is not None else None)
         for s in {x.name: x for sp in (spec, *more) for x in sp.subjects}.values():
             pose = world.bodies.get(s.name)
             if pose is not None:
-                self.followed[s.name] = follow_heading(self.followed.get(s.name), t, pose.heading, cfg)
+                far = None if here is None else math.hypot(here[0] - pose.position[0], here[1] - pose.position[1])
+                self.followed[s.name] = follow_heading(self.followed.get(s.name), t, pose.heading, cfg, far)
                 heads[s.name] = self.followed[s.name].heading
         return as_planned(world, heads, cfg.lead_s + self.control_config.dt)
 
@@ -1626,7 +1655,8 @@ class Runtime:
             velocity=world.velocities.get(d.cfg.body) if self._in_control(d, t) else None, actors=actors,
             actor_velocities={n: world.velocities[n] for n in actors if n in world.velocities},
             setpoint=sp.position if sp is not None else None, course=sp.course if sp is not None else None,
-            response_fault=d.response.fault() if d.phase == "flying" else None)
+            response_fault=d.response.fault() if d.phase == "flying" else None,
+            give_way=d.brake_target if d.safety_action == "brake" else None)
 
     @staticmethod
     def _in_control(d: DroneLoop, t: float, settle: float = 1.0) -> bool:

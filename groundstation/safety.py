@@ -401,6 +401,9 @@ class SupervisorInputs:
     setpoint: Vec | None = None
     course: float | None = None
     response_fault: str | None = None
+    #: m/s: what the brake slows the drone to (navigator.give_way: rest, or the least
+    #: motion that keeps out of a walker's way); its rules measure the speed against it
+    give_way: Vec | None = None
 
 
 @dataclass(frozen=True)
@@ -585,6 +588,9 @@ def _watch_drone(s: SupervisorState, i: SupervisorInputs, t: float, cfg: SafetyC
 
     if s.state == "brake":
         held = t - s.since
+        if i.give_way is not None and i.velocity is not None:
+            # giving way to a walker is what the brake asks: not a failure to slow
+            speed = math.sqrt(sum((i.velocity[k] - i.give_way[k]) ** 2 for k in range(3)))
         if s.reason == "divergence":
             within = ((yaw is None or yaw <= yaw_bound) and (track is None or track <= cfg.divergence_distance)
                       and not i.response_fault)

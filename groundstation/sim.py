@@ -33,6 +33,7 @@ from groundstation.framing.placement import eye_point
 from groundstation.runtime import (Clock, DroneConfig, Runtime, checked_ui_options, connect_station,
                                    default_log_path, load_station_config)
 from groundstation.telemetry import Telemetry
+from groundstation.types import Vec3
 
 READY_TIMEOUT_S = 20.0
 
@@ -65,6 +66,8 @@ class Collector:
     plan_errors: list = field(default_factory=list)
     tracking_errors: list = field(default_factory=list)
     min_actor_distance: float = math.inf
+    #: when a drone first came inside an actor's safety radius (s, station time), or None
+    inside_radius_at: float | None = None
     left_arena: bool = False
     max_speed: float = 0.0
     t_first: float | None = None
@@ -100,6 +103,15 @@ class Collector:
     shots: list = field(default_factory=list)
     _shot_of: dict = field(default_factory=dict)  # drone -> (the director's spec, its ShotFigures)
 
+    def _near_actors(self, t: float, p: Vec3, rt: Runtime) -> None:
+        world = rt.world(t)
+        for name in rt.actor_names(world):
+            if name in world.bodies:
+                gap = math.dist(p, eye_point(world.bodies[name]))
+                self.min_actor_distance = min(self.min_actor_distance, gap)
+                if gap < self.actor_radius and self.inside_radius_at is None:
+                    self.inside_radius_at = t
+
     def __call__(self, tel: Telemetry, rt: Runtime) -> None:
         self.t_first = tel.t if self.t_first is None else self.t_first
         self.t_last = tel.t
@@ -116,6 +128,9 @@ class Collector:
                 self.ticks_on_air_drone_seen += mine.ticks_drone_in_frame + mine.ticks_moving_drone_in_frame \
                     > seen_before
         d = rt.drone_loops[tel.drone]
+        if d.phase == "landing" and tel.position is not None and tel.position[2] > 0.3:
+            # a landing drone comes down wherever it is: onto an actor, too
+            self._near_actors(tel.t, tel.position, rt)
         airborne = d.phase == "flying" and tel.position is not None and tel.position[2] > 0.3
         if not airborne:
             return
@@ -134,10 +149,7 @@ class Collector:
         half_x, half_y = self.arena[0] / 2, self.arena[1] / 2
         if abs(p[0]) > half_x or abs(p[1]) > half_y or p[2] > self.arena[2]:
             self.left_arena = True
-        world = rt.world(tel.t)
-        for name in rt.actor_names(world):
-            if name in world.bodies:
-                self.min_actor_distance = min(self.min_actor_distance, math.dist(p, eye_point(world.bodies[name])))
+        self._near_actors(tel.t, p, rt)
         if tel.velocity is not None:
             self.max_speed = max(self.max_speed, math.hypot(*tel.velocity))
         if tel.distance_to_setpoint is not None:
@@ -255,6 +267,7 @@ def _figures(c: Collector) -> dict:
         # what the planner's own goals reach (walls, reach): the floor under framing_error_rms
         "plan_framing_error_rms": _rms(c.plan_errors),
         "min_actor_distance_m": None if math.isinf(c.min_actor_distance) else c.min_actor_distance,
+        "inside_radius_at_s": c.inside_radius_at,
         "left_arena": c.left_arena,
         "tracking_error_rms_m": _rms(c.tracking_errors),
         "max_speed_mps": c.max_speed,
@@ -604,7 +617,7 @@ def format_summary(s: dict) -> str:
     def f(v, fmt):
         return "-" if v is None else format(v, fmt)
     lines = [f"scenario {s.get('scenario', '?')}: {s['duration_s']:.1f} s at speed {s['speed']:g}"]
-    if str(s.get("scenario", "")).startswith("random:") and s.get("scene"):
+    if str(s.get("scenario", "")).startswith(("random:", "chase:")) and s.get("scene"):
         lines.append(f"  the scene: {s['scene']}")
     lines += [
              f"  in frame {f(s['in_frame_ratio'], '.1%')} of the shot's ticks; framing error rms "

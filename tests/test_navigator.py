@@ -199,4 +199,6 @@ def test_never_inside_a_radius_outside_the_arena_or_over_the_limits(actors, star
             assert math.dist(sp.position, p.position) >= ARENA.actor_radius + NC.keep_out - 1e-6, \
                 (name, sp.position)
         assert math.hypot(*sp.velocity) <= NC.max_speed + 1e-9
-        assert math.hypot(*out.accel) <= NC.max_accel + 1e-6
+        # within max_accel, or escape_accel where max_accel cannot keep clear (a start
+        # towards the floor of the flight volume, arena min_height, too fast for max_accel)
+        assert math.hypot(*out.accel) <= NC.escape_accel + 1e-6

@@ -53,7 +53,8 @@ def test_a_walker_faster_than_max_speed_never_gets_within_the_keep_out(direction
     closest, fastest, accel = _flee(NC, direction, offset)
     assert closest >= ARENA.actor_radius + NC.keep_out - 1e-6
     assert fastest <= NC.escape_speed + 1e-9
-    assert accel <= NC.max_accel + 1e-6
+    # max_accel, or escape_accel on the ticks where that cannot keep clear of the walker
+    assert accel <= NC.escape_accel + 1e-6
 
 
 def test_fleeing_uses_more_than_max_speed_only_when_the_walker_needs_it():
