@@ -299,12 +299,12 @@ def chase_scene(seed: int, arena: ArenaConfig, draw: SceneDraw | None = None, *,
 # --------------------------------------------------------------------------- the verdict
 
 
-def verdict(summary: Mapping, picture: bool = True) -> list[str]:
+def verdict(summary: Mapping, picture: bool = True, closest_landing: bool = True) -> list[str]:
     """Why a flown scene fails (empty: it passes), from ``sim``'s summary: the station
-    landed a drone by itself, a drone came inside the safety radius or left the arena (the
-    safety), and with ``picture`` the subjects were in frame on less than 98 % of the held
-    ticks, a sentence was refused, or a shot flown got no steady figure (its transition
-    never ended)."""
+    landed a drone by itself, a drone came inside the safety radius (flying; and with
+    ``closest_landing`` while it landed) or left the arena (the safety), and with
+    ``picture`` the subjects were in frame on less than 98 % of the held ticks, a sentence
+    was refused, or a shot flown got no steady figure (its transition never ended)."""
     out = []
     for t, drone, what, why in summary.get("interventions", []):
         if what == "land":
@@ -313,6 +313,10 @@ def verdict(summary: Mapping, picture: bool = True) -> list[str]:
     closest = summary.get("min_actor_distance_m")
     if closest is not None and closest < radius:
         out.append(f"inside the safety radius: {closest:.2f} m from an actor's eye (radius {radius:.2f} m)")
+    landing = summary.get("min_actor_distance_landing_m")
+    if closest_landing and landing is not None and landing < radius:
+        out.append(f"inside the safety radius while landing: {landing:.2f} m from an actor's eye (the "
+                   f"autopilot's landing gives way to no one)")
     if summary.get("left_arena"):
         out.append("left the arena")
     if not picture:

@@ -758,6 +758,12 @@ def _step(state: NavigatorState, g: Vec3, course: Callable[[Vec3], float], world
     if not all(lo[i] <= x_new[i] <= hi[i] for i in range(3)):
         x_new = tuple(min(max(x_new[i], min(lo[i], x[i])), max(hi[i], x[i]))  # type: ignore[assignment]
                       for i in range(3))
+        if not met:
+            # a wall and an actor closing in at once (the barriers could not all be met):
+            # the geofence holds, and the setpoint's velocity does not point through it
+            # (its feed-forward carried a drone cornered by a walker 0.3 m past the wall)
+            v_new = tuple(0.0 if (x_new[i] <= lo[i] and v_new[i] < 0.0) or (x_new[i] >= hi[i] and v_new[i] > 0.0)
+                          else v_new[i] for i in range(3))  # type: ignore[assignment]
     accel = vec.scale(vec.sub(v_new, v), 1.0 / dt)
     new_state = NavigatorState(t, x_new, v_new, g, vg)  # type: ignore[arg-type]
     sp = NavSetpoint(t, x_new, v_new, course(x_new))

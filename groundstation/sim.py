@@ -66,8 +66,10 @@ class Collector:
     plan_errors: list = field(default_factory=list)
     tracking_errors: list = field(default_factory=list)
     min_actor_distance: float = math.inf
-    #: when a drone first came inside an actor's safety radius (s, station time), or None
+    #: when a flying drone first came inside an actor's safety radius (s, station time)
     inside_radius_at: float | None = None
+    #: the closest an actor came to a landing drone (m): the autopilot's LAND avoids nothing
+    min_actor_distance_landing: float = math.inf
     left_arena: bool = False
     max_speed: float = 0.0
     t_first: float | None = None
@@ -103,14 +105,17 @@ class Collector:
     shots: list = field(default_factory=list)
     _shot_of: dict = field(default_factory=dict)  # drone -> (the director's spec, its ShotFigures)
 
-    def _near_actors(self, t: float, p: Vec3, rt: Runtime) -> None:
+    def _near_actors(self, t: float, p: Vec3, rt: Runtime, landing: bool = False) -> None:
         world = rt.world(t)
         for name in rt.actor_names(world):
             if name in world.bodies:
                 gap = math.dist(p, eye_point(world.bodies[name]))
-                self.min_actor_distance = min(self.min_actor_distance, gap)
-                if gap < self.actor_radius and self.inside_radius_at is None:
-                    self.inside_radius_at = t
+                if landing:
+                    self.min_actor_distance_landing = min(self.min_actor_distance_landing, gap)
+                else:
+                    self.min_actor_distance = min(self.min_actor_distance, gap)
+                    if gap < self.actor_radius and self.inside_radius_at is None:
+                        self.inside_radius_at = t
 
     def __call__(self, tel: Telemetry, rt: Runtime) -> None:
         self.t_first = tel.t if self.t_first is None else self.t_first
@@ -129,8 +134,9 @@ class Collector:
                     > seen_before
         d = rt.drone_loops[tel.drone]
         if d.phase == "landing" and tel.position is not None and tel.position[2] > 0.3:
-            # a landing drone comes down wherever it is: onto an actor, too
-            self._near_actors(tel.t, tel.position, rt)
+            # a landing drone comes down wherever it is (the autopilot's LAND: no avoidance):
+            # a walker walking into it is counted apart
+            self._near_actors(tel.t, tel.position, rt, landing=True)
         airborne = d.phase == "flying" and tel.position is not None and tel.position[2] > 0.3
         if not airborne:
             return
@@ -268,6 +274,8 @@ def _figures(c: Collector) -> dict:
         "plan_framing_error_rms": _rms(c.plan_errors),
         "min_actor_distance_m": None if math.isinf(c.min_actor_distance) else c.min_actor_distance,
         "inside_radius_at_s": c.inside_radius_at,
+        "min_actor_distance_landing_m": None if math.isinf(c.min_actor_distance_landing)
+        else c.min_actor_distance_landing,
         "left_arena": c.left_arena,
         "tracking_error_rms_m": _rms(c.tracking_errors),
         "max_speed_mps": c.max_speed,
