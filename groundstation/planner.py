@@ -139,7 +139,8 @@ def planner_config_from_table(table: Mapping) -> PlannerConfig:
         else:
             kwargs[key] = number(value, f"{where}.{key}",
                                  positive=key in ("default_speed", "max_goal_speed", "profile_rate_deg", "pan_rate_deg",
-                                                "track_step_deg", "crane_step_deg"))
+                                                "track_step_deg", "crane_step_deg", "placement_reach",
+                                                "placement_step"))
             if kwargs[key] < 0:
                 raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
     cfg = PlannerConfig(**kwargs)

@@ -503,6 +503,7 @@ class DroneLoop:
                              camera_pitch=self._gimbal_pitch_now())
         self.spec, self.transition = spec, tr
         self.hold_at = None
+        st.event(self.name, "info", f"the transition: {tr.length:.1f} m in {tr.tf - tr.t0:.1f} s")
 
     def in_command(self) -> bool:
         """Whether this station flies the drone now: in the air, streaming, the link up, the

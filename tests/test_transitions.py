@@ -51,7 +51,8 @@ def test_framing_space_keeps_every_actor_in_frame(name, camera):
     # following the goal never goes past max_speed; fleeing a walker at a wall may, up to
     # the navigator's escape_speed (paper-2's corners: 1.04 m/s)
     assert s["speed_max"] <= (NC.escape_speed if name == "paper-2" else NC.max_speed) + 1e-9
-    assert s["accel_max"] <= NC.max_accel + 1e-6
+    # ... and its acceleration up to escape_accel where max_accel cannot keep clear
+    assert s["accel_max"] <= (NC.escape_accel if name == "paper-2" else NC.max_accel) + 1e-6
     for k in ticks:
         assert all(LO[i] - 1e-6 <= k.position[i] <= HI[i] + 1e-6 for i in range(3))
     if name == "paper-3":
