@@ -176,6 +176,11 @@ class ThrustLoop:
         return out
 
 
+#: m/s^3: the reference's tilt-acceleration rate fed forward is limited to this (a
+#: setpoint's acceleration step, a new shot, is not a rate to lead)
+JERK_LIMIT = 10.0
+
+
 class LqrController:
     """Discrete LQR tracking of a :class:`NavSetpoint` (gains computed once from ``cfg``)."""
 
@@ -190,6 +195,7 @@ class LqrController:
         self.L_z = dlqr(Az, Bz, np.diag([cfg.lqr_q_z, cfg.lqr_q_vz]), np.array([[cfg.lqr_r_z]])).ravel().tolist()
         self.thrust_loop = ThrustLoop(cfg)
         self.course_ref = CourseTracker(cfg.course_jerk_noise, cfg.sigma_course, cfg.course_step)
+        self._a_ref: tuple[float, list[float]] | None = None  # (t, the last tick's a_r per axis)
 
     def command(self, t: float, est: EstimatedState, sp: NavSetpoint, accel: Vec3 = (0.0, 0.0, 0.0),
                 course_rate: float | None = None, course_accel: float | None = None) -> AttitudeCommand:
@@ -211,10 +217,21 @@ class LqrController:
         if e > self.e_max:
             ex, ey = ex * self.e_max / e, ey * self.e_max / e
         a_world = []
+        # the reference's tilt acceleration a_r = accel + v_r / tau and its rate (m/s^3),
+        # by difference over the last tick: the autopilot's tilt lags its command by
+        # tau_tilt, so the command leads a_r by tau_tilt x its rate (u_ff = (a_r + tau_tilt
+        # a_r') / k: the reference then satisfies the model and a walker's corner is
+        # tracked on the setpoint, not 0.1-0.2 m behind it)
+        a_refs = [accel[i] + sp.velocity[i] / cfg.tau for i in range(2)]
+        prev = self._a_ref
+        rates = [0.0, 0.0]
+        if prev is not None and 0.0 < t - prev[0] <= 2.5 * cfg.dt:
+            rates = [clamp((a_refs[i] - prev[1][i]) / (t - prev[0]), JERK_LIMIT) for i in range(2)]
+        self._a_ref = (t, a_refs)
         for i, err in enumerate((ex, ey)):
-            a_ref = accel[i] + sp.velocity[i] / cfg.tau
-            a_world.append(a_ref / cfg.k - L[0] * err - L[1] * (est.velocity[i] - sp.velocity[i])
-                           - L[2] * (est.acceleration[i] - a_ref))
+            a_ref = a_refs[i]
+            a_world.append((a_ref + cfg.tau_tilt * rates[i]) / cfg.k - L[0] * err
+                           - L[1] * (est.velocity[i] - sp.velocity[i]) - L[2] * (est.acceleration[i] - a_ref))
         roll, pitch, _ = attitude_from_world_accel((a_world[0], a_world[1]), yaw, cfg.g, cfg.max_tilt)
         climb = (sp.velocity[2] / cfg.k_climb - self.L_z[0] * (est.position[2] - sp.position[2])
                  - self.L_z[1] * (est.velocity[2] - sp.velocity[2]))
