@@ -209,6 +209,11 @@ def load_planner_config(user_dir: str | Path | None = None) -> PlannerConfig:
     return planner_config_from_table(raw.get("planner", {}))
 
 
+#: the fastest an even path moves per unit of progress, in path lengths, through each ease
+#: (its derivative's peak: 1, pi/2, 3/2)
+EASE_PEAK = {"linear": 1.0, "sine": 0.5 * math.pi, "smoothstep": 1.5}
+
+
 def ease(kind: str, s: float) -> float:
     """The blend weight for the clamped progress ``s`` in [0, 1]."""
     s = min(1.0, max(0.0, s))
@@ -990,8 +995,10 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
     # Where the allowed space has no continuous way (a walker's or a wall's radius closing
     # a passage), the best placement jumps between two samples: that step is the
     # navigator's to fly, at its own speed round the barriers, and is not allowed to time
-    # the whole move (an even path peaks at pi/2 its length per unit of progress, sine-eased).
-    fastest = min(fastest, 2.5 * length)
+    # the whole move. An even path peaks at EASE_PEAK its length per unit of progress (pi/2
+    # sine-eased); an uneven one is timed as at most 1.1 times that (2.5 lengths let one
+    # jump stretch a 10.5 m two-shot's move to 30 s: random:1).
+    fastest = min(fastest, 1.1 * EASE_PEAK[cfg.ease] * length)
     if spec.duration_s is not None:
         duration = spec.duration_s
     else:

@@ -658,6 +658,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"{name:10s} {sc.description}")
         print(f"{'random:SEED':10s} a scene drawn from the seed: 1-3 actors standing or walking anywhere, "
               "the drone at a corner, shots from the vocabulary ([random] of scenarios.toml)")
+        print(f"{'chase:SEED':10s} random:SEED with the first shot's subject turning on the drone and walking at it")
         return 0
     take = getattr(args, "file", None)
     if take is not None and not Path(take).is_file():
@@ -665,12 +666,12 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.scenario not in scenarios:
         from groundstation.fakes.actors import load_scenario
-        try:  # random:SEED, a scene drawn for this arena (fakes/scenes.py)
+        try:  # random:SEED or chase:SEED, a scene drawn for this arena (fakes/scenes.py)
             load_scenario(args.scenario, args.config)
         except ConfigError as exc:
-            if not args.scenario.startswith("random:"):
+            if not args.scenario.startswith(("random:", "chase:")):
                 exc = ConfigError(f"--scenario {args.scenario!r}: no such scenario (known: {', '.join(scenarios)}, "
-                                  "or random:SEED)")
+                                  "or random:SEED, chase:SEED)")
             print(f"error: {exc}", file=sys.stderr)
             return 2
     if not args.speed > 0:

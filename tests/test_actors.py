@@ -177,3 +177,44 @@ def test_an_actor_with_an_acceleration_starts_and_stops_as_a_person_does():
     assert actor_pose(ramped, 6.55).position == pytest.approx((4.0, 2.0, 1.6), abs=1e-9)
     with pytest.raises(ValueError, match="accel must be positive"):
         ActorScript("A", walk, accel=0.0)
+
+
+def test_a_chaser_turns_on_its_target_walks_at_it_and_stands_after_its_time():
+    from groundstation.fakes.actors import Chase, Chaser
+    s = ActorScript("A", ((0.0, 0.0),), heading=math.pi, chase=Chase("drone1", after=1.0, duration=3.0, speed=1.0,
+                                                                       stop_at=0.5))
+    target = (2.0, 0.0, 1.5)
+    c = Chaser(s, lambda: target)
+    poses = [c(0.02 * k) for k in range(300)]
+    assert poses[40].position[:2] == (0.0, 0.0)  # before the chase: the script
+    # turns round (180 deg/s: 1 s) and walks: at most 1 m/s, never nearer than stop_at
+    xs = [p.position[0] for p in poses]
+    assert all(b - a <= 0.02 * 1.0 + 1e-9 for a, b in zip(xs, xs[1:]))
+    end = poses[-1].position
+    assert math.dist(end[:2], target[:2]) == pytest.approx(0.5, abs=0.02)
+    assert poses[-1].heading == pytest.approx(math.atan2(target[1] - end[1], target[0] - end[0]), abs=1e-6)
+    assert poses[-1].position == poses[250].position  # its time over: it stands
+
+
+def test_a_chase_of_the_scenarios_file_is_checked(tmp_path):
+    from groundstation.config import ConfigError
+    raw = {"s": {"actors": {"A": {"waypoints": [[0.0, 0.0]], "chase": {"body": "drone1", "after": 2.0}}}}}
+    with pytest.raises(ConfigError, match=r"s.actors.A.chase: missing key 'duration'"):
+        scenarios_from_raw(raw)
+    raw["s"]["actors"]["A"]["chase"] = {"body": "drone1", "after": 2.0, "duration": 3.0, "speed": 1.0, "run": 1}
+    with pytest.raises(ConfigError, match="unknown key 'run'"):
+        scenarios_from_raw(raw)
+
+
+def test_chase_scenes_are_random_scenes_with_a_subject_turning_on_the_drone():
+    from groundstation.config import load_config
+    from groundstation.fakes.scenes import chase_scene, random_scene
+    arena = load_config().arena
+    for seed in range(6):
+        base, chase = random_scene(seed, arena), chase_scene(seed, arena)
+        chasers = [n for n, s in chase.actors.items() if s.chase is not None]
+        assert len(chasers) == 1 and chase.script == base.script
+        c = chase.actors[chasers[0]].chase
+        assert 0.3 <= c.speed <= 2.0 and 2.0 <= c.duration <= 8.0 and "turns on the drone" in chase.description
+        if len(base.actors[chasers[0]].waypoints) == 1:
+            assert c.speed <= 0.8  # a standing actor sets off at most at the navigator's actor_speed
