@@ -293,9 +293,13 @@ def _step(jtj: list[list[float]], jtr: list[float], lam: float,
         if not basis:
             return [0.0, 0.0, 0.0], along
         k = len(basis)
-        h = [[sum(basis[i][a] * jtj[a][b] * basis[j][b] for a in range(3) for b in range(3))
+        # the reduced Hessian B' JtJ B (+ damping), by columns JtJ b_j: plain floats
+        cols = [(jtj[0][0] * e[0] + jtj[0][1] * e[1] + jtj[0][2] * e[2],
+                 jtj[1][0] * e[0] + jtj[1][1] * e[1] + jtj[1][2] * e[2],
+                 jtj[2][0] * e[0] + jtj[2][1] * e[1] + jtj[2][2] * e[2]) for e in basis]
+        h = [[basis[i][0] * cols[j][0] + basis[i][1] * cols[j][1] + basis[i][2] * cols[j][2]
               + (lam * scale if i == j else 0.0) for j in range(k)] for i in range(k)]
-        g = [-sum(basis[i][a] * jtr[a] for a in range(3)) for i in range(k)]
+        g = [-(e[0] * jtr[0] + e[1] * jtr[1] + e[2] * jtr[2]) for e in basis]
         x = _solve(h, g)
         if x is None:
             return [0.0, 0.0, 0.0], along
