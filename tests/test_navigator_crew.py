@@ -135,7 +135,7 @@ def test_drones_swapping_across_a_circle_all_arrive(n):
     starts = [(r * math.cos(2 * math.pi * k / n), r * math.sin(2 * math.pi * k / n), 1.5) for k in range(n)]
     goals = [(-x, -y, z) for x, y, z in starts]
     arrival, closest, _ = crew(starts, goals, 25.0)
-    assert all(a is not None and a < 14.0 for a in arrival), arrival  # 3: 8.2-8.5 s, 4: 9.7-10.1 s
+    assert all(a is not None and a < 14.0 for a in arrival), arrival  # 3: 7.9-8.2 s, 4: 9.3-9.6 s
     assert closest >= SEPARATION, closest
 
 

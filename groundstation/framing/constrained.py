@@ -17,10 +17,10 @@ candidate position from the camera as mounted (:func:`aim`), in this order of im
 The solver is a small purpose-built one, not scipy.optimize: the problem has three unknowns
 and a dozen residuals, a constrained Levenberg-Marquardt step on them (forward-difference
 Jacobian, the step's component into an active wall or ball removed, the result projected
-back into the space) converges in two to four steps from the last tick's answer, about
-0.1-0.4 ms in plain Python floats, where one call of scipy's SLSQP or trust-constr costs
-more than a millisecond in overhead alone and handles the non-convex keep-out balls no
-better. Warm-started from the previous tick's position the answer moves continuously; a
+back into the space) follows the last tick's answer in a few steps (at most 8), 0.2 ms
+for one subject and about 1.5 ms for a two-shot in plain Python floats (README), where
+one call of scipy's SLSQP or trust-constr costs more than a millisecond in overhead alone
+and handles the non-convex keep-out balls no better. Warm-started from the previous tick's position the answer moves continuously; a
 cold start (a new shot) tries a ring of starts round the main subject and keeps the best.
 """
 
