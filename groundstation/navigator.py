@@ -256,7 +256,7 @@ def walking_reserve(world: WorldState, actors: Collection[str], cfg: NavigatorCo
     for name in actors:
         v = world.velocities.get(name)
         if v is not None:
-            extra = actor_reserve(max(math.hypot(v[0], v[1]), world.walked.get(name, 0.0)), cfg) - still
+            extra = actor_reserve(math.hypot(v[0], v[1]), cfg) - still
             if extra > 1e-3:
                 out[name] = extra
     return out
@@ -297,8 +297,7 @@ def barriers(position: Vec3, world: WorldState, actors: Collection[str], radius:
         d = vec.sub(position, pose.position)
         dist = vec.norm(d)
         va = world.velocities.get(name, _ZERO)
-        # a walker who paused is kept as one: the fastest it walked lately (WorldState.walked)
-        gap = dist - r - actor_reserve(max(vec.norm(va), world.walked.get(name, 0.0)), cfg)
+        gap = dist - r - actor_reserve(vec.norm(va), cfg)
         if gap > reach + 2.0 * vec.norm(va) * dt + vec.norm(va) * fastest / brake:
             continue
         n = vec.scale(d, 1.0 / dist) if dist > 1e-9 else (1.0, 0.0, 0.0)
@@ -587,8 +586,7 @@ def round_actors(position: Vec3, desired: Vec3, goal: Vec3, world: WorldState, a
         p = pose.position
         d = vec.sub(p, position)
         along = vec.dot(d, u)
-        sphere = radius + cfg.keep_out + actor_reserve(max(vec.norm(world.velocities.get(name, _ZERO)),
-                                                           world.walked.get(name, 0.0)), cfg)
+        sphere = radius + cfg.keep_out + actor_reserve(vec.norm(world.velocities.get(name, _ZERO)), cfg)
         miss = math.sqrt(max(0.0, vec.dot(d, d) - along * along))
         beyond = vec.dot(vec.sub(goal, position), u) - along
         if along <= 0.0 or miss >= sphere or beyond <= 0.0:

@@ -72,9 +72,6 @@ class WorldState:
     stale: frozenset[str] = frozenset()
     accelerations: Mapping[str, Vec3] = field(default_factory=dict)
     headings: Mapping[str, float] = field(default_factory=dict)
-    #: m/s: the fastest each body moved horizontally in the tracker's walk_memory (a walker
-    #: paused at a corner may set off at that speed again: the navigator's reserve keeps it)
-    walked: Mapping[str, float] = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------------

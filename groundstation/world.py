@@ -51,13 +51,10 @@ class TrackerConfig:
     position_sigma: float = 0.002  # m, 1 sigma per axis
     jerk_psd: float = 50.0  # m^2/s^5
     reset_after: float = 1.0  # s
-    #: s a body's top horizontal speed is remembered (WorldState.walked): a walker who
-    #: pauses is still a walker, who may set off at that speed again
-    walk_memory: float = 5.0
 
     _KEYS = {"timeout_s": "timeout", "max_speed_mps": "max_speed",
              "quaternion_tolerance": "quaternion_tolerance", "position_sigma_m": "position_sigma",
-             "jerk_psd": "jerk_psd", "reset_after_s": "reset_after", "walk_memory_s": "walk_memory"}
+             "jerk_psd": "jerk_psd", "reset_after_s": "reset_after"}
 
     @staticmethod
     def from_table(table: Mapping, where: str = "mocap.toml: tracker") -> "TrackerConfig":
@@ -89,7 +86,7 @@ class _Track:
     (tests/test_world_filter.py, to 1e-9), without rebuilding F and Q as matrices on every
     frame (issue 15: 0.44 ms a body update before, a few microseconds now)."""
 
-    __slots__ = ("x", "P", "r", "q", "t_filter", "pose", "walked", "walked_t", "memory")
+    __slots__ = ("x", "P", "r", "q", "t_filter", "pose")
 
     def __init__(self, pose: Pose, cfg: TrackerConfig):
         self.x = [[float(p), 0.0, 0.0] for p in pose.position]
@@ -99,7 +96,6 @@ class _Track:
         self.q = cfg.jerk_psd
         self.t_filter = pose.t
         self.pose = pose
-        self.walked, self.walked_t, self.memory = 0.0, pose.t, cfg.walk_memory
 
     def add(self, pose: Pose) -> None:
         dt = pose.t - self.t_filter
@@ -113,13 +109,6 @@ class _Track:
         self.P = update3(self.P, self.x, [(z,) for z in pose.position], (self.r,))
         self.t_filter = pose.t
         self.pose = pose
-        # the top horizontal speed, held while the body walks at about it and for `memory`
-        # s after it slowed down, then the present speed
-        speed = math.hypot(self.x[0][1], self.x[1][1])
-        if speed >= self.walked or pose.t - self.walked_t > self.memory:
-            self.walked, self.walked_t = speed, pose.t
-        elif speed >= 0.8 * self.walked:
-            self.walked_t = pose.t
 
     def estimate(self, t: float) -> tuple[Vec3, Vec3]:
         """(velocity, acceleration) at ``t``, extrapolated from the filter without changing it."""
@@ -200,10 +189,9 @@ class Tracker:
 
     def state(self, t: float) -> WorldState:
         """The world at ``t`` (s): latest poses, estimates extrapolated to ``t``, stale bodies."""
-        bodies, vel, acc, head, stale, walked = {}, {}, {}, {}, set(), {}
+        bodies, vel, acc, head, stale = {}, {}, {}, {}, set()
         for name, track in self._tracks.items():
             bodies[name] = track.pose
-            walked[name] = track.walked
             head[name] = heading_of_enu_q(track.pose.orientation)
             if t - track.pose.t > self.config.timeout:
                 stale.add(name)
@@ -211,4 +199,4 @@ class Tracker:
             else:
                 v, a = track.estimate(t)
             vel[name], acc[name] = v, a
-        return WorldState(t, bodies, vel, frozenset(stale), acc, head, walked)
+        return WorldState(t, bodies, vel, frozenset(stale), acc, head)

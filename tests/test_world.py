@@ -162,18 +162,3 @@ def test_heading_of_a_tilted_body_is_its_yaw():
     q = q_from_euler(0.0, math.radians(20), math.radians(60))
     ws = tracker.update(frame(0.0, d=Pose(0.0, (0, 0, 1), q)))
     assert ws.headings["d"] == pytest.approx(math.radians(60))
-
-
-def test_a_walker_who_pauses_is_remembered_as_walking_for_walk_memory():
-    # 1.3 m/s for 3 s, then standing: walked keeps 1.3 for walk_memory (5 s), then 0
-    tr = Tracker(TrackerConfig())
-    q = (1.0, 0.0, 0.0, 0.0)
-    walked = {}
-    for k in range(0, 1200):
-        t = k / 100.0
-        x = 1.3 * min(t, 3.0)
-        w = tr.update(PoseFrame(t, {"A": Pose(t, (x, 0.0, 1.6), q)}))
-        walked[round(t, 2)] = w.walked["A"]
-    assert walked[2.0] == pytest.approx(1.3, abs=0.02)
-    assert walked[6.0] == pytest.approx(1.3, abs=0.05)  # paused 3 s: still a walker
-    assert walked[10.0] < 0.05  # more than walk_memory after the last step

@@ -17,10 +17,10 @@ candidate position from the camera as mounted (:func:`aim`), in this order of im
 The solver is a small purpose-built one, not scipy.optimize: the problem has three unknowns
 and a dozen residuals, a constrained Levenberg-Marquardt step on them (forward-difference
 Jacobian, the step's component into an active wall or ball removed, the result projected
-back into the space) follows the last tick's answer in a few steps (at most 8), 0.2 ms
-for one subject and about 1.5 ms for a two-shot in plain Python floats (README), where
-one call of scipy's SLSQP or trust-constr costs more than a millisecond in overhead alone
-and handles the non-convex keep-out balls no better. Warm-started from the previous tick's position the answer moves continuously; a
+back into the space) follows the last tick's answer in a few steps (at most 8): 0.2 ms for
+one subject, 2.5-6 ms for a two-shot measured on a loaded machine (README), where one call
+of scipy's SLSQP or trust-constr costs more than a millisecond in overhead alone and
+handles the non-convex keep-out balls no better. Warm-started from the previous tick's position the answer moves continuously; a
 cold start (a new shot) tries a ring of starts round the main subject and keeps the best.
 """
 
@@ -293,13 +293,9 @@ def _step(jtj: list[list[float]], jtr: list[float], lam: float,
         if not basis:
             return [0.0, 0.0, 0.0], along
         k = len(basis)
-        # the reduced Hessian B' JtJ B (+ damping), by columns JtJ b_j: plain floats
-        cols = [(jtj[0][0] * e[0] + jtj[0][1] * e[1] + jtj[0][2] * e[2],
-                 jtj[1][0] * e[0] + jtj[1][1] * e[1] + jtj[1][2] * e[2],
-                 jtj[2][0] * e[0] + jtj[2][1] * e[1] + jtj[2][2] * e[2]) for e in basis]
-        h = [[basis[i][0] * cols[j][0] + basis[i][1] * cols[j][1] + basis[i][2] * cols[j][2]
+        h = [[sum(basis[i][a] * jtj[a][b] * basis[j][b] for a in range(3) for b in range(3))
               + (lam * scale if i == j else 0.0) for j in range(k)] for i in range(k)]
-        g = [-(e[0] * jtr[0] + e[1] * jtr[1] + e[2] * jtr[2]) for e in basis]
+        g = [-sum(basis[i][a] * jtr[a] for a in range(3)) for i in range(k)]
         x = _solve(h, g)
         if x is None:
             return [0.0, 0.0, 0.0], along
