@@ -33,9 +33,9 @@ def flight_bounds(arena: ArenaConfig, inset: float = 0.0) -> tuple[Vec, Vec]:
     """(low corner, high corner) of the volume a drone flies its shots in, metres: the
     geofence ``inset`` (m) further in from the walls and the ceiling, and from the floor
     ``arena.min_height`` up (a drone on the floor neither frames nor escapes a walker).
-    The navigator keeps its setpoints in it with its ``tracking_margin`` as the inset (the
-    drone itself, about its setpoint, stays inside the geofence), the planner its goals
-    with a little more."""
+    The navigator keeps its setpoints in it (no inset: its walls are approached no faster
+    than a setpoint stops at them after ``fence_reaction``, navigator.nav_bounds), the
+    planner its goals ``fence_margin`` further in."""
     lo, hi = geofence_bounds(arena)
     top = hi[2] - inset
     floor = min(arena.min_height, top)
