@@ -252,7 +252,7 @@ def random_scene(seed: int, arena: ArenaConfig, draw: SceneDraw | None = None) -
         lines = ["takeoff 1.6", "wait 3s"]
         for s in shots:
             lines += [s, f"wait {draw.hold_s:g}s"]
-        lines += ["land", "wait 4s"]
+        lines += ["land", "wait 6s"]  # the navigator's descent to min_height, then LAND
         text = "; ".join(f"{n} {said[n]}" for n in names)
         text += f"; the drone ({autopilot}) at ({pad[0]:.1f}, {pad[1]:.1f}) facing {heading:+.0f} deg"
         text += "; shots: " + " | ".join(shots)

@@ -608,6 +608,68 @@ def round_actors(position: Vec3, desired: Vec3, goal: Vec3, world: WorldState, a
     return (sx * k, sy * k, 0.0)
 
 
+def detour(position: Vec3, goal: Vec3, world: WorldState, actors: Collection[str], radius: float,
+           arena: ArenaConfig, cfg: NavigatorConfig) -> Vec3 | None:
+    """The point (m) to steer for instead of ``goal`` when an actor's keep-out (its radius,
+    ``cfg.keep_out`` and :func:`actor_reserve`, at the drone's height) lies across the
+    straight way to it: the tangent point round the actor's side that has room between it
+    and the walls (the shorter way when both do), so the drone flies round the actor the
+    way a pilot would. None when the way is clear, or when neither side has room (the
+    barriers and :func:`round_actors` are all there is then).
+
+    Why: a barrier only brakes and slides. A drone between a wall and an actor standing
+    0.96 m from it, its goal on the actor's far side along the wall, slid down the
+    actor's sphere into the corner of the wall and the floor and stayed there, its camera
+    facing the floor, for the rest of the shot (random:23); the way round the open side
+    was never taken. Horizontal: an actor is passed round, never over or under."""
+    lo, hi = nav_bounds(arena, cfg)
+    x2, g2 = (position[0], position[1]), (goal[0], goal[1])
+    seg = (g2[0] - x2[0], g2[1] - x2[1])
+    length = math.hypot(*seg)
+    if length < 1e-6:
+        return None
+    u = (seg[0] / length, seg[1] / length)
+    best = None
+    for name in actors:
+        pose = world.bodies.get(name)
+        if pose is None:
+            continue
+        p = pose.position
+        sphere = radius + cfg.keep_out + actor_reserve(vec.norm(world.velocities.get(name, _ZERO)), cfg)
+        dz = position[2] - p[2]
+        if abs(dz) >= sphere:
+            continue
+        r = math.sqrt(sphere * sphere - dz * dz) + 0.05
+        c = (p[0] - x2[0], p[1] - x2[1])
+        along = c[0] * u[0] + c[1] * u[1]
+        miss = c[0] * u[1] - c[1] * u[0]
+        if along <= 0.0 or along >= length or abs(miss) >= r or math.hypot(g2[0] - p[0], g2[1] - p[1]) < r:
+            continue
+        if best is None or along < best[0]:
+            best = (along, p, r, c)
+    if best is None:
+        return None
+    _, p, r, c = best
+    dist = math.hypot(*c)
+    bearing = math.atan2(-c[1], -c[0])  # from the actor to the drone
+    # the tangent points round each side (on the circle where the drone is inside it)
+    half = math.acos(min(1.0, r / dist)) if dist > r else 0.0
+    options = []
+    for sign in (1.0, -1.0):  # +1: counter-clockwise round the actor, i.e. passing it on the right
+        a = bearing + sign * (half if half > 0.0 else 0.35)  # inside the circle: along it
+        t = (p[0] + r * math.cos(a), p[1] + r * math.sin(a))
+        # room on that side: the circle's point off the way, and the tangent point, in bounds
+        side = (sign * u[1], -sign * u[0])
+        far = (p[0] + side[0] * r, p[1] + side[1] * r)
+        if all(lo[i] - 1e-6 <= q[i] <= hi[i] + 1e-6 for q in (t, far) for i in (0, 1)):
+            around = math.hypot(t[0] - x2[0], t[1] - x2[1]) + math.hypot(g2[0] - t[0], g2[1] - t[1])
+            options.append((around, t))
+    if not options:
+        return None
+    t = min(options)[1]
+    return (t[0], t[1], goal[2])
+
+
 # ---------------------------------------------------------------------------
 # The loop
 # ---------------------------------------------------------------------------
@@ -710,7 +772,14 @@ def _step(state: NavigatorState, g: Vec3, course: Callable[[Vec3], float], world
     o = vec.sub(target, x)
     d = vec.norm(o)
     speed = min(cfg.max_speed, math.sqrt(2.0 * cfg.brake_accel * d), cfg.max_speed * d / cfg.slowing_radius)
-    desired = vec.add(vg, vec.scale(o, speed / d)) if d > 1e-12 else vg
+    # an actor across the way: steer for the tangent point round its open side
+    via = detour(x, target, world, names, radius, arena, cfg) if names else None
+    feed = vg
+    if via is not None:
+        o = vec.sub(via, x)
+        feed = _ZERO if vec.dot(vg, o) < 0.0 else vg  # no feed-forward back into the actor
+    n = vec.norm(o)
+    desired = vec.add(feed, vec.scale(o, speed / n)) if n > 1e-12 and d > 1e-12 else feed
     desired = _truncate(desired, cfg.max_speed)
 
     # 3. Avoid, with priority: project onto the barriers and the limits.

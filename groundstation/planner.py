@@ -110,6 +110,9 @@ class PlannerConfig:
     #: m: ... and moves at most this far a tick from the last tick's (50 Hz: 2.5 m/s, above
     #: the navigator's speed, so the goal never holds the drone back and never jumps)
     placement_step: float = 0.05
+    #: s: where nothing near the exact placement holds the subjects in the frame, the room's
+    #: best is searched (framing.constrained.search: 2-6 ms) at most this often per drone
+    search_period: float = 0.5
 
 
 def _check_tables(raw: Mapping) -> None:
@@ -140,7 +143,7 @@ def planner_config_from_table(table: Mapping) -> PlannerConfig:
             kwargs[key] = number(value, f"{where}.{key}",
                                  positive=key in ("default_speed", "max_goal_speed", "profile_rate_deg", "pan_rate_deg",
                                                 "track_step_deg", "crane_step_deg", "placement_reach",
-                                                "placement_step"))
+                                                "placement_step", "search_period"))
             if kwargs[key] < 0:
                 raise ConfigError(f"{where}.{key}: must not be negative, got {value!r}")
     cfg = PlannerConfig(**kwargs)
@@ -620,7 +623,8 @@ def _subject_radius(placement: Placement, point: FramingPoint, spec: ShotSpec, p
 def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: Mapping[str, Pose],
              camera: Camera, arena: ArenaConfig, cfg: PlannerConfig, actors: Collection[str],
              hint: Placement | None, extra: Mapping[str, float] | None = None,
-             warm: Vec | None = None, travel: float | None = None) -> tuple[Placement, list[str]]:
+             warm: Vec | None = None, travel: float | None = None,
+             room: bool = True, holding: bool = True) -> tuple[Placement, list[str]]:
     """The best allowed placement for ``point``: ``placement`` itself when it is allowed;
     inside a subject's safety radius, moved on the shot's manifold (:func:`_subject_radius`:
     the screen positions exact); and where that is still not allowed (a wall, another
@@ -628,7 +632,10 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
     (:func:`goal_space`; framing.constrained), searched from where the manifold put it (or
     ``warm``, m): it moves with the exact placement, continuously. Said: how far from the
     asked composition, and why. ``extra`` (m) per actor on top of the clearance: a walking
-    actor's reserve."""
+    actor's reserve. ``room``: where nothing near holds the subjects in the frame, the
+    room's best is searched (a held shot and a plan; a transition's goals never jump);
+    ``holding``: a held shot's answer is followed beyond the reach (framing.constrained.solve's
+    ``free``; a transition's follows its path)."""
     extra = extra or {}
     everyone = set(actors) | set(point.subjects)
     space = goal_space(poses, everyone, arena, cfg, extra)
@@ -645,7 +652,7 @@ def _allowed(placement: Placement, point: FramingPoint, spec: ShotSpec, poses: M
     comp = Composition(tuple(poses[n].position for n in names), tuple(point.screen), exact.position,
                        orbit=point.manifold == "orbit")
     h = solve(camera, comp, space, moved.position, cfg.placement_reach,
-              warm if warm is not None else hint.position if hint is not None else None, travel)
+              warm if warm is not None else hint.position if hint is not None else None, travel, room, holding)
     if close:
         walkers = [n for n in close if extra.get(n, 0.0) > 0.0]
         why = (f"inside the safety radius of {', '.join(repr(n) for n in close)}"
@@ -765,7 +772,7 @@ def _linear_goal(tr: Transition, w: float, point: FramingPoint, poses: Mapping[s
 def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: PlannerConfig,
           arena: ArenaConfig, hint: Placement | None,
           extra: Mapping[str, float] | None = None,
-          ticking: bool = True) -> tuple[Placement, FramingPoint, float, list[str]]:
+          ticking: bool = True, search: bool = True) -> tuple[Placement, FramingPoint, float, list[str]]:
     if tr.move in ("pan", "tilt", "zoom"):
         return _aim_tick(tr, poses, t, camera, cfg, arena, extra)
     if tr.trajectory is not None:
@@ -786,7 +793,7 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
     elif tr.start.manifold == "orbit":
         # the end, from where it was planned to be (a cold search every tick could jump)
         end, warnings = _allowed(final, pf, tr.spec, poses, camera, arena, cfg, tr.actors, None, extra,
-                                 tr.end_position)
+                                 tr.end_position, room=False, holding=False)
         placement, point = _orbit_tick(tr.start, end, pf, w, tr.turn, poses, camera)
     else:
         start = tr.start
@@ -796,7 +803,8 @@ def _tick(tr: Transition, poses: Mapping[str, Pose], t: float, camera: Camera, c
         placement = realize(point, tr.spec, poses, camera, hint)
         warnings = list(placement.warnings)
     placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, warm, extra,
-                               travel=cfg.placement_step if ticking else None)
+                               travel=cfg.placement_step if ticking else None, room=search and s >= 1.0,
+                               holding=s >= 1.0)
     return placement, point, s, warnings + more
 
 
@@ -1018,19 +1026,22 @@ def plan_transition(spec: ShotSpec, world: WorldState, drone: Pose, camera: Came
 
 def goal_at(tr: Transition, world: WorldState, t: float, camera: Camera, cfg: PlannerConfig,
             arena: ArenaConfig, hint: Placement | None = None,
-            walking: Mapping[str, float] | None = None) -> PlannerOutput:
+            walking: Mapping[str, float] | None = None, search: bool = True) -> PlannerOutput:
     """The camera goal at time ``t`` (s) against the actors' current poses in ``world``.
 
     ``hint``: the previous tick's ``PlannerOutput.placement`` (speeds up the torus fit).
     ``walking``: metres each walking actor is kept on top of the clearance (the
     navigator's reserve for an actor who may turn towards the drone: the runtime gives
     navigator.walking_reserve), so the goal is one the navigator lets the drone reach.
+    ``search``: a held shot whose subjects nothing near frames may search the room this
+    tick (framing.constrained.solve's ``room``; the runtime asks every
+    ``cfg.search_period`` s).
     Before t0 the goal is the start framing; after tf the shot held, tracking the actors.
     Raises :class:`PlannerError` when a subject has no pose.
     """
     poses = _poses(tr.spec, world)
     try:
-        placement, point, s, warnings = _tick(tr, poses, t, camera, cfg, arena, hint, walking)
+        placement, point, s, warnings = _tick(tr, poses, t, camera, cfg, arena, hint, walking, search=search)
     except PlacementError as exc:
         raise PlannerError(str(exc)) from None
     o = placement.orientation

@@ -207,6 +207,10 @@ def axis_angle_deg(a: Orientation, b: Orientation) -> float:
 
 #: s a navigator warning must be gone before it is said again (groundstation/navigator.py)
 NAV_WARNING_QUIET = 1.0
+#: the operator's land: the navigator's descent counts as down this close above
+#: [arena] min_height (m), and hands over to LAND after DESCENT_TIMEOUT_S (s) at most
+DESCENT_DONE_M = 0.1
+DESCENT_TIMEOUT_S = 15.0
 
 
 def hover_setpoint(t: float, position: Vec3, course: float) -> NavSetpoint:
@@ -294,6 +298,7 @@ class DroneLoop:
         self.telemetry: Telemetry | None = None
         self.stream_fault: str | None = None
         self.hint: Any = None
+        self._searched = -math.inf  # when the planner last searched the room (s)
         self.followed: dict[str, Any] = {}  # subject -> planner.FollowedHeading
         self.gimbal_command: tuple[float, float] | None = None  # (pitch, yaw offset) rad, last asked
         self.gimbal_reported = False  # the camera judged by the gimbal's own report
@@ -302,6 +307,7 @@ class DroneLoop:
         self.failure: str | None = None
         self._restarting = False
         self._landing = False
+        self._descent: float | None = None  # when the operator's land began its descent (s)
         #: an optional timing hook (benchmarks/bench_station.py): when a dict, each tick adds
         #: the nanoseconds (time.perf_counter_ns) of its phases under "supervisor", "planner",
         #: "navigator", "estimator_controller", "encode_send" and "publish"; None (the
@@ -325,7 +331,7 @@ class DroneLoop:
             raise RuntimeError(f"no fresh mocap of body {self.cfg.body!r}: refusing to take off")
         if self.phase == "flying":
             target = (pose.position[0], pose.position[1], height)
-            self.hold_at = hover_setpoint(t, target, pose.heading)
+            self.hold_at, self._descent = hover_setpoint(t, target, pose.heading), None
             return f"climbing to {height:.2f} m"
         v = self.vehicle
         self.estimator = StateEstimator(self.control_config, pose)
@@ -412,11 +418,55 @@ class DroneLoop:
                 self.station.event(self.name, "warning", f"closing the stream: {exc}")
 
     async def land(self) -> str:
+        """LAND now (the supervisor's landings, a drone not in control)."""
         self.phase = "landing"
+        self._descent = None
         await self.close_stream()
         await self.vehicle.land()
         self.spec, self.transition, self.legs = None, None, ()
         return "landing"
+
+    def land_gently(self, t: float, world: WorldState) -> str | None:
+        """The operator's ``land``: flown down by the navigator to ``[arena] min_height``
+        where the drone is, giving way to every actor on the way (the hold's barriers),
+        then the autopilot's LAND. The autopilot's LAND gives way to no one: a walker
+        walked into a drone landing from 1.6 m (random scenes, 0.60-0.88 m from an eye);
+        from min_height (0.5 m) an eye at 1.6 m is 1.1 m above the drone, beyond any
+        safety radius. None when the drone is not flying under the station's control
+        (then LAND at once)."""
+        if self.phase != "flying" or self.stream is None or self.estimator is None or self._descent is not None:
+            return None
+        est = self.estimator.state()
+        floor = self.station.config.arena.min_height
+        if est.position[2] <= floor + DESCENT_DONE_M:
+            return None
+        self.hold_at = hover_setpoint(t, (est.position[0], est.position[1], floor), est.course)
+        self.spec, self.transition, self.sentence, self.spec_asked, self.legs = None, None, "", None, ()
+        self._descent = t
+        asyncio.get_running_loop().create_task(self._descend_then_land())
+        return f"landing: down to {floor:.2f} m first, giving way, then LAND"
+
+    async def _descend_then_land(self) -> None:
+        """Waits for the navigator's descent (:meth:`land_gently`) to reach the floor of
+        the flight volume, at most DESCENT_TIMEOUT_S, then LAND (said when it timed out)."""
+        st = self.station
+        start = self._descent
+        floor = st.config.arena.min_height
+        try:
+            while self.phase == "flying" and self._descent == start:
+                now = st.clock.now()
+                est = self.estimator.state() if self.estimator is not None else None
+                if est is not None and est.position[2] <= floor + DESCENT_DONE_M:
+                    break
+                if start is not None and now - start > DESCENT_TIMEOUT_S:
+                    st.event(self.name, "warning", f"the descent did not reach {floor:.2f} m within "
+                                                   f"{DESCENT_TIMEOUT_S:g} s: LAND from here")
+                    break
+                await st.clock.sleep(1.0 / st.cfg.rate_hz)
+            if self.phase == "flying" and self._descent == start:
+                await self.land()
+        except Exception as exc:  # noqa: BLE001
+            st.event(self.name, "error", f"land failed: {exc}")
 
     def hold(self, t: float, world: WorldState) -> str:
         est = self.estimator.state() if self.estimator is not None else None
@@ -425,7 +475,7 @@ class DroneLoop:
         if where is None:
             raise RuntimeError("position unknown")
         course = est.course if est is not None else pose.heading  # type: ignore[union-attr]
-        self.hold_at = hover_setpoint(t, where, course)
+        self.hold_at, self._descent = hover_setpoint(t, where, course), None
         self.spec, self.transition, self.sentence, self.spec_asked, self.legs = None, None, "", None, ()
         return f"holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
 
@@ -456,6 +506,7 @@ class DroneLoop:
                                 actors=tuple(st.actor_names(world)),
                                 framing=tuple(s.name for s in self.spec.subjects) if self.spec is not None else ())
             self.spec, self.transition, self.hold_at, self.hint = flights[0].spec, flights[0], None, None
+            self._descent = None
             self.legs = legs[1:]
             self.spec_asked, self.sentence = spec, sentence
             notes = tuple(dict.fromkeys(tuple(spec.warnings) + tuple(w for f in flights for w in f.warnings)))
@@ -489,7 +540,7 @@ class DroneLoop:
         tr = plan_flight(traj, self._planned(t, world, spec), pose, self.camera, t, st.planner_config, st.config.arena,
                          camera_pitch=self._gimbal_pitch_now(), actors=tuple(st.actor_names(world)))
         self.spec, self.transition, self.hold_at, self.hint, self.legs = tr.spec, tr, None, None, ()
-        self.spec_asked, self.sentence = tr.spec, f"traj fly {name}"
+        self.spec_asked, self.sentence, self._descent = tr.spec, f"traj fly {name}", None
         self.warnings = tr.warnings
         joins = f", joining them over {tr.approach_s:.1f} s" if tr.approach_s > 0 else ""
         return f"flying {name}: {traj.duration:g} s of keyframes{joins}", tr.warnings
@@ -502,7 +553,7 @@ class DroneLoop:
                              mode=st.interpolation, actors=st.actor_names(world),
                              camera_pitch=self._gimbal_pitch_now())
         self.spec, self.transition = spec, tr
-        self.hold_at = None
+        self.hold_at, self._descent = None, None
         st.event(self.name, "info", f"the transition: {tr.length:.1f} m in {tr.tf - tr.t0:.1f} s")
 
     def in_command(self) -> bool:
@@ -759,8 +810,12 @@ class DroneLoop:
         if prof is not None:
             t0 = time.perf_counter_ns()
         walking = walking_reserve(world, st.actor_names(world), st.navigator_config)
+        # the room's search (2-6 ms) at most every search_period s
+        search = t - self._searched >= st.planner_config.search_period
+        if search:
+            self._searched = t
         out = goal_at(self.transition, self._planned(t, world, self.transition.spec), t, self.camera,
-                      st.planner_config, st.config.arena, hint=self.hint, walking=walking)
+                      st.planner_config, st.config.arena, hint=self.hint, walking=walking, search=search)
         if prof is not None:
             t0 = _lap(prof, "planner", t0)
         self.hint = getattr(out, "placement", None)
@@ -1557,7 +1612,8 @@ class Runtime:
             height = float(args[0]) if args else self.cfg.takeoff_height
             return await d.takeoff(height), ()
         if name == "land":
-            return await d.land(), ()
+            gently = d.land_gently(t, world)
+            return (gently if gently is not None else await d.land()), ()
         if name == "hold":
             return d.hold(t, world), ()
         if name == "camera":

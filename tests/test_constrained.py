@@ -61,9 +61,37 @@ def test_the_answer_is_always_allowed_and_never_worse_than_where_it_starts(data)
     h = solve(camera, comp, space, start, reach=1.0)
     assert space.allows(h.position, 1e-6)
     # within reach of the projected exact placement, to the few centimetres the projection
-    # back out of a ball may add after the trust region (refine: reach, then project)
-    assert math.dist(h.position, start) <= 1.0 + 0.05
+    # back out of a ball may add after the trust region (refine: reach, then project);
+    # beyond it only for the room's best, when nothing within reach frames the subjects
+    local = solve(camera, comp, space, start, reach=1.0, room=False)
+    assert math.dist(local.position, start) <= 1.0 + 0.05
+    if math.dist(h.position, start) > 1.0 + 0.05:
+        assert not local.in_frame and h.edge <= 0.9 and h.cost < 0.5 * local.cost
     assert h.cost <= held(camera, comp, start).cost + 1e-12
+
+
+def test_the_subjects_in_frame_come_before_the_reach():
+    # random:17: an actor facing a wall 0.42 m away, another 2.3 m along it; the exact
+    # 34right medium shot lies inside the first's radius against the wall, and within
+    # reach of it the fixed camera sees nothing (held at the wall looking at the floor)
+    a, c = (-3.08, 0.28, 1.6), (-2.90, 2.57, 1.6)
+    space = Space((-3.45, -2.45, 0.5), (3.45, 2.45, 2.45), balls=((a, 1.55), (c, 1.55), ((0.3, -0.58, 1.6), 1.55)))
+    comp = Composition((a,), ((-0.33, 0.33),), (-3.19, 1.16, 1.61))
+    # the planner's start: moved on the shot's sphere out of A's radius, into the space
+    start = space.project((-3.27, 1.82, 1.61))
+    assert math.dist(start, (-3.09, 1.46, 0.53)) < 0.01
+    local = solve(FIXED, comp, space, start, reach=1.0, room=False)
+    assert not local.in_frame
+    h = solve(FIXED, comp, space, start, reach=1.0)
+    assert space.allows(h.position) and h.in_frame and h.screen_error < 0.05
+    # followed from there tick after tick, never pulled back across the room to the reach
+    prev = h
+    for k in range(20):
+        m = (a[0], a[1] + 0.002 * k, a[2])
+        comp_k = Composition((m,), comp.screen, comp.exact)
+        nxt = solve(FIXED, comp_k, space, start, reach=1.0, warm=prev.position, travel=0.05, room=False)
+        assert nxt.in_frame and math.dist(nxt.position, prev.position) <= 0.05 + 1e-9
+        prev = nxt
 
 
 def test_warm_started_it_moves_continuously_as_the_exact_placement_moves():

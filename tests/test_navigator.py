@@ -10,7 +10,7 @@ from hypothesis import given, settings, strategies as st
 
 from groundstation.config import ConfigError, load_config
 from groundstation.navigator import (
-    Box, NavigatorConfig, actor_reserve, barriers, give_way, hold, initial_state, load_navigator_config,
+    Box, NavigatorConfig, actor_reserve, barriers, detour, give_way, hold, initial_state, load_navigator_config,
     nav_bounds, navigate,
 )
 from groundstation.planner import FramingPoint
@@ -116,6 +116,26 @@ def test_give_way_is_rest_when_standing_is_safe_and_away_from_a_walker_when_not(
     v = give_way(found, NC.escape_speed)
     assert v[0] > 0.5 and abs(v[1]) < 1e-6  # retreats along the walk, at most its speed
     assert all(v[0] * b.normal[0] + v[1] * b.normal[1] + v[2] * b.normal[2] >= b.bound - 1e-6 for b in found)
+
+
+def test_an_actor_near_a_wall_across_the_way_is_flown_round_its_open_side():
+    # random:23: the drone between the wall and an actor standing 0.96 m from it, its goal
+    # on the far side along the wall: the way along the wall is shut (the keep-out is
+    # wider than the gap), the drone goes round the room's side and gets there
+    lo, hi = nav_bounds(ARENA, NC)
+    eye = (0.65, lo[1] + 0.96, 1.6)
+    world = WorldState(0.0, {"A": Pose.from_heading(0.0, eye, 0.0)}, velocities={"A": (0.0, 0.0, 0.0)})
+    goal = CameraGoal(0.0, (2.43, lo[1] + 0.05, 1.45), 2.7, 0.0)
+    start = (-0.69, lo[1] + 0.06, 1.5)
+    via = detour(start, goal.position, world, ("A",), ARENA.actor_radius, ARENA, NC)
+    assert via is not None and via[1] > start[1] + 0.2  # round the side away from the wall
+    assert detour(start, (-2.0, lo[1] + 0.05, 1.5), world, ("A",), ARENA.actor_radius, ARENA, NC) is None
+    state = initial_state(start, (0.0, 0.0, 0.0), 0.0)
+    keep = ARENA.actor_radius + NC.keep_out
+    outs = [o for _, o in fly(state, lambda t: goal, lambda t: world, 25.0, 0.05, actors=("A",))]
+    assert min(math.dist(o.setpoint.position, eye) for o in outs) >= keep - 1e-9
+    assert all(lo[i] - 1e-9 <= o.setpoint.position[i] <= hi[i] + 1e-9 for o in outs for i in range(3))
+    assert math.dist(outs[-1].setpoint.position, goal.position) < 0.05
 
 
 def test_goal_behind_a_box_never_enters_it():

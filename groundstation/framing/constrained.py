@@ -173,6 +173,8 @@ class Held:
     size_ratio: float
     turned_deg: float
     iterations: int = 0
+    #: the largest of the subjects' |x| and |y| on the screen (inf: one behind the camera)
+    edge: float = math.inf
 
 
 def aim(camera: Camera, position: Vec, points: Sequence[Vec], screens: Sequence[tuple[float, float]]) -> Orientation:
@@ -226,21 +228,22 @@ def held(camera: Camera, comp: Composition, p: Vec, iterations: int = 0) -> Held
     """How a camera at ``p``, aimed by :func:`aim`, holds the composition."""
     r, o = _residuals(camera, comp, p)
     right, forward, up = o.basis()
-    inside, worst = True, 0.0
+    inside, worst, edge = True, 0.0, 0.0
     for s, (tx, ty) in zip(comp.subjects, comp.screen):
         d = vec.sub(s, p)
         df = vec.dot(d, forward)
         if df <= 0.0:
-            inside, worst = False, math.inf
+            inside, worst, edge = False, math.inf, math.inf
             continue
         x, y = camera.sx * vec.dot(d, right) / df, camera.sy * vec.dot(d, up) / df
         inside = inside and abs(x) <= 1.0 and abs(y) <= 1.0
         worst = max(worst, math.hypot(x - tx, y - ty))
+        edge = max(edge, abs(x), abs(y))
     m = comp.subjects[0]
     want, got = vec.sub(comp.exact, m), vec.sub(p, m)
     wn, gn = vec.norm(want) or 1e-9, vec.norm(got) or 1e-9
     cos = max(-1.0, min(1.0, vec.dot(want, got) / (wn * gn)))
-    return Held(p, o, _cost(r), inside, worst, gn / wn, math.degrees(math.acos(cos)), iterations)
+    return Held(p, o, _cost(r), inside, worst, gn / wn, math.degrees(math.acos(cos)), iterations, edge)
 
 
 def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
@@ -313,15 +316,21 @@ def _step(jtj: list[list[float]], jtr: list[float], lam: float,
 
 def refine(camera: Camera, comp: Composition, space: Space, start: Vec, iterations: int = 8,
            max_step: float = 0.5, reach: float | None = None, centre: Vec | None = None,
-           travel: float | None = None) -> Held:
+           travel: float | None = None, ease_back: bool = False) -> Held:
     """Constrained Levenberg-Marquardt from ``start`` (projected into ``space``): the
     local best placement (module docstring), within ``reach`` (m) of ``centre`` (default
-    the start) and ``travel`` (m) of where it starts."""
+    the start) and ``travel`` (m) of where it starts. A start beyond the reach is put back
+    into it at once, or with ``ease_back`` at most ``travel`` a call (a held goal that
+    followed its subjects beyond the reach never jumps back)."""
     origin = space.project(centre if centre is not None else start)
     p = space.project(start)
+    held_at = p
     if reach is not None and math.dist(p, origin) > reach:
-        p = space.project(vec.add(origin, vec.scale(vec.sub(p, origin), reach / math.dist(p, origin))))
-    first = p
+        q = space.project(vec.add(origin, vec.scale(vec.sub(p, origin), reach / math.dist(p, origin))))
+        if ease_back and travel is not None and math.dist(q, p) > travel:  # a tick's move at a time
+            q = space.project(vec.add(p, vec.scale(vec.sub(q, p), travel / math.dist(q, p))))
+        p = q
+    first = held_at if ease_back else p
     r, _ = _residuals(camera, comp, p)
     cost = _cost(r)
     lam = 1e-3
@@ -370,39 +379,89 @@ def refine(camera: Camera, comp: Composition, space: Space, start: Vec, iteratio
     return held(camera, comp, p, done)
 
 
-def _ring(comp: Composition, space: Space) -> list[Vec]:
+def _ring(comp: Composition, space: Space, scales: Sequence[float] = (1.0,)) -> list[Vec]:
     """Cold starts: the exact placement and the same distance round the main subject every
-    45 degrees of bearing, level and raised, each projected into the space."""
+    45 degrees of bearing, level and raised, each projected into the space; with
+    ``scales``, at those multiples of the distance too (a wider shot from where there is
+    room)."""
     m = comp.subjects[0]
     d = vec.sub(comp.exact, m)
     horizontal = math.hypot(d[0], d[1])
     bearing = math.atan2(d[1], d[0]) if horizontal > 1e-9 else 0.0
     dist = vec.norm(d)
     out = [space.project(comp.exact)]
-    for k in range(1, 8):
-        b = bearing + k * math.pi / 4.0
-        out.append(space.project((m[0] + horizontal * math.cos(b), m[1] + horizontal * math.sin(b), comp.exact[2])))
-    for k in range(0, 8, 2):
-        b = bearing + k * math.pi / 4.0
-        h = dist * math.cos(math.radians(35.0))
-        out.append(space.project((m[0] + h * math.cos(b), m[1] + h * math.sin(b), m[2] + dist * math.sin(math.radians(35.0)))))
+    for f in scales:
+        for k in range(0 if f != 1.0 else 1, 8):
+            b = bearing + k * math.pi / 4.0
+            out.append(space.project((m[0] + f * horizontal * math.cos(b), m[1] + f * horizontal * math.sin(b),
+                                      m[2] + f * (comp.exact[2] - m[2]))))
+        for k in range(0, 8, 2):
+            b = bearing + k * math.pi / 4.0
+            h = f * dist * math.cos(math.radians(35.0))
+            out.append(space.project((m[0] + h * math.cos(b), m[1] + h * math.sin(b),
+                                      m[2] + f * dist * math.sin(math.radians(35.0)))))
     return out
 
 
+#: the room's search (:func:`search`): cold starts at these multiples of the exact distance
+SEARCH_SCALES = (1.0, 1.5, 2.2)
+
+
+def search(camera: Camera, comp: Composition, space: Space, keep: int = 2) -> Held:
+    """The best placement of the whole room, whatever the start: a ring of cold starts
+    (:func:`_ring`, at ``SEARCH_SCALES`` of the distance) ranked by cost, the ``keep``
+    best refined."""
+    starts = sorted(_ring(comp, space, SEARCH_SCALES), key=lambda s: _cost(_residuals(camera, comp, s)[0]))
+    tries = [refine(camera, comp, space, s) for s in starts[:keep]]
+    return min(tries, key=lambda x: x.cost)
+
+
 def solve(camera: Camera, comp: Composition, space: Space, start: Vec | None = None,
-          reach: float | None = None, warm: Vec | None = None, travel: float | None = None) -> Held:
+          reach: float | None = None, warm: Vec | None = None, travel: float | None = None,
+          room: bool = True, free: bool = True) -> Held:
     """The best placement for ``comp`` in ``space``: the exact one when allowed, else the
     constrained optimum within ``reach`` (m) of ``start`` (the exact placement projected
     into the space: the answer follows it continuously, as a clamp would, and holds the
     best composition round it instead of the clamp's), searched from ``warm`` (the last
     tick's answer: of two near-equal placements within reach, the one held stays; and at
-    most ``travel`` m from it: no jumps) or, without a start, the best of a ring of cold
-    starts."""
+    most ``travel`` m from it: no jumps) or, without a start, the room's best
+    (:func:`search`).
+
+    The subjects in the frame come first, before the reach: where nothing within reach
+    holds every subject in the frame (the exact placement past a wall with another
+    actor's radius beside it: random:17's camera was held against the wall looking at
+    nothing for 25 s), the answer followed from ``warm`` without the reach is kept when it
+    does better, and with ``room`` the room's best (:func:`search`) is taken when it holds
+    them well inside the frame (``EDGE``) and costs less than half: the goal jumps only to
+    bring lost subjects back, and is followed continuously from there. The navigator flies
+    the drone to a goal that jumps at its own speed, round the actors. ``room`` false (a
+    tick between two searches) never jumps; ``free`` false (a transition's goals, which
+    follow the transition's path: a goal held 3 m from it jumped back when the path came
+    out of the walls, paper-3) never leaves the reach."""
     if space.allows(comp.exact):
         return held(camera, comp, comp.exact)
-    if start is not None:
-        return refine(camera, comp, space, warm if warm is not None else start, reach=reach, centre=start,
-                      travel=travel if warm is not None else None)
-    starts = sorted(_ring(comp, space), key=lambda s: _cost(_residuals(camera, comp, s)[0]))
-    tries = [refine(camera, comp, space, s) for s in starts[:2]]
-    return min(tries, key=lambda x: x.cost)
+    if start is None:
+        return search(camera, comp, space)
+    away = (free and warm is not None and reach is not None
+            and math.dist(space.project(warm), space.project(start)) > reach)
+    if away:
+        # held outside the reach (a search's answer): followed from there while it frames
+        # the subjects, never pulled back across the room to the reach in one tick
+        assert warm is not None
+        best = refine(camera, comp, space, warm, travel=travel)
+        if best.in_frame:
+            return best
+        local = refine(camera, comp, space, warm, reach=reach, centre=start, travel=travel, ease_back=True)
+        best = local if local.cost < best.cost else best
+    else:
+        best = refine(camera, comp, space, warm if warm is not None else start, reach=reach, centre=start,
+                      travel=travel if warm is not None else None, ease_back=free)
+        if best.in_frame or reach is None:
+            return best
+        if free and warm is not None:
+            followed = refine(camera, comp, space, warm, travel=travel)
+            best = followed if followed.cost < best.cost else best
+    if best.in_frame or not room:
+        return best
+    found = search(camera, comp, space)
+    return found if found.edge <= EDGE and found.cost < 0.5 * best.cost else best
