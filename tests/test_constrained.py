@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from groundstation.framing.camera import Camera, Mount
-from groundstation.framing.constrained import Composition, Space, held, solve
+from groundstation.framing.constrained import REACH_SLACK, Composition, Space, held, solve
 
 FIXED = Camera(math.radians(84.0), 16 / 9, Mount("fixed", math.radians(-10.0)))
 GIMBAL = Camera(math.radians(84.0), 16 / 9, Mount("gimbal", 0.0, math.radians(-89.0), math.radians(89.0)))
@@ -64,8 +64,8 @@ def test_the_answer_is_always_allowed_and_never_worse_than_where_it_starts(data)
     # back out of a ball may add after the trust region (refine: reach, then project);
     # beyond it only for the room's best, when nothing within reach frames the subjects
     local = solve(camera, comp, space, start, reach=1.0, room=False)
-    assert math.dist(local.position, start) <= 1.0 + 0.05
-    if math.dist(h.position, start) > 1.0 + 0.05:
+    assert math.dist(local.position, start) <= 1.0 + REACH_SLACK
+    if math.dist(h.position, start) > 1.0 + REACH_SLACK:
         assert not local.in_frame and h.edge <= 0.9 and h.cost < 0.5 * local.cost
     assert h.cost <= held(camera, comp, start).cost + 1e-12
 

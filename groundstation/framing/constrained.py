@@ -36,6 +36,8 @@ from groundstation.framing.vec import Vec
 
 #: the subjects are held this far in from the frame's edge (a fraction of the half-width)
 EDGE = 0.9
+#: m: how far past ``reach`` the projection back out of a ball may leave an answer
+REACH_SLACK = 0.05
 #: residual weights: in frame first, then the screen positions, the size, the direction
 W_FRAME = 20.0
 W_SCREEN = 1.0
@@ -365,6 +367,9 @@ def refine(camera: Camera, comp: Composition, space: Space, start: Vec, iteratio
             if travel is not None and math.dist(q, first) > travel:  # a tick's move
                 q = vec.add(first, vec.scale(vec.sub(q, first), travel / math.dist(q, first)))
             q = space.project(q)
+            if reach is not None and math.dist(q, origin) > reach + REACH_SLACK and math.dist(p, origin) <= reach + REACH_SLACK:
+                lam *= 10.0  # projected back out of a ball beyond the reach: a shorter step
+                continue
             rq, _ = _residuals(camera, comp, q)
             cq = _cost(rq)
             if cq < cost:
