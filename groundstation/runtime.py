@@ -441,7 +441,7 @@ class DroneLoop:
         if est.position[2] <= floor + DESCENT_DONE_M:
             return None
         self.hold_at = hover_setpoint(t, (est.position[0], est.position[1], floor), est.course)
-        self.spec, self.transition, self.sentence, self.spec_asked, self.legs = None, None, "", None, ()
+        self.spec, self.transition, self.legs = None, None, ()  # as land(): the last shot stays said
         self._descent = t
         asyncio.get_running_loop().create_task(self._descend_then_land())
         return f"landing: down to {floor:.2f} m first, giving way, then LAND"

@@ -95,7 +95,9 @@ def test_replies_name_their_drone_once(tmp_path):
         assert r.drone == "D1" and not r.message.startswith("D1"), r
     assert not [p for p in printed if "D1: D1:" in p], printed
     shown = {p for p in printed if p.startswith(("D1: ", "error: D1: "))}
-    for want in ("D1: taking off to 1.50 m", "D1: MS on A front", "D1: landing", "D1: selected",
+    for want in ("D1: taking off to 1.50 m", "D1: MS on A front", "D1: selected",
                  "error: D1: not flying: take off first"):
         assert want in shown, (want, printed)
+    # flown down to min_height first, giving way, then LAND
+    assert any(p.startswith("D1: landing") for p in shown), printed
     assert any(p.startswith("D1: holding at (") for p in printed), printed
