@@ -346,7 +346,9 @@ def _at(tr: Any, poses: Mapping[str, Pose], t: float, camera: Camera, cfg: Any, 
         return _world_placement(safe, Orientation(yaw, camera.mount.clamp_pitch(pitch), 0.0)), point, warnings
     point = point_at(traj, tau) if w >= 1.0 else blend(tr.start, point_at(traj, tau), w)
     placement = realize(point, tr.spec, poses, camera, hint)
-    placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, hint, extra)
+    # a trajectory follows its keyframes: never the room's search, never beyond the reach
+    placement, more = _allowed(placement, point, tr.spec, poses, camera, arena, cfg, tr.actors, hint, extra,
+                               room=False, holding=False)
     return placement, point, list(placement.warnings) + more
 
 

@@ -21,7 +21,9 @@ back into the space) follows the last tick's answer in a few steps (at most 8): 
 one subject, 2.5-6 ms for a two-shot measured on a loaded machine (README), where one call
 of scipy's SLSQP or trust-constr costs more than a millisecond in overhead alone and
 handles the non-convex keep-out balls no better. Warm-started from the previous tick's position the answer moves continuously; a
-cold start (a new shot) tries a ring of starts round the main subject and keeps the best.
+cold start (a new shot, or a held shot whose subjects nothing near frames) searches the room
+(:func:`search`: a ring of starts round the main subject at three distances, the best two
+refined; 2.2 ms for one subject, 5.6 ms for a two-shot) and keeps the best.
 """
 
 from __future__ import annotations
@@ -367,7 +369,8 @@ def refine(camera: Camera, comp: Composition, space: Space, start: Vec, iteratio
             if travel is not None and math.dist(q, first) > travel:  # a tick's move
                 q = vec.add(first, vec.scale(vec.sub(q, first), travel / math.dist(q, first)))
             q = space.project(q)
-            if reach is not None and math.dist(q, origin) > reach + REACH_SLACK and math.dist(p, origin) <= reach + REACH_SLACK:
+            slack = reach + REACH_SLACK if reach is not None else math.inf
+            if math.dist(q, origin) > slack >= math.dist(p, origin):
                 lam *= 10.0  # projected back out of a ball beyond the reach: a shorter step
                 continue
             rq, _ = _residuals(camera, comp, q)
