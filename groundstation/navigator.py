@@ -730,36 +730,6 @@ def hold(state: NavigatorState, position: Vec3, course: float, world: WorldState
     return _step(still, g, lambda x: course, world, t, cfg, arena, actor_radius, tuple(actors), drones)
 
 
-def _walls_kept(v: Vec3, current: Vec3, found: list[Barrier], cfg: NavigatorConfig, dt: float,
-                iterations: int = 40) -> Vec3:
-    """When the barriers cannot all be met (a walker driving the drone at a wall), the
-    escape velocity ``v`` (m/s) brought inside the geofence's approach limits, within
-    ``escape_speed`` and ``escape_accel`` of ``current``: the flight away from the actor
-    keeps its component along the wall and loses the one through it. The walls are hard:
-    behind the geofence is a real wall, and a drone carried past it at escape speed
-    overshoots it on the autopilot's lag (random:16 on PX4: 0.3 m past, landed by the
-    supervisor in the walker's way). Unchanged when no wall binds or none can be met."""
-    walls = [b for b in found if b.name == "the geofence"]
-    if not walls or all(vec.dot(v, b.normal) >= b.bound - 1e-9 for b in walls):
-        return v
-    dv = cfg.escape_accel * dt
-    sets = [lambda u: _ball(u, _ZERO, cfg.escape_speed), lambda u: _ball(u, current, dv)]
-    sets += [lambda u, b=b: _half_space(u, b) for b in walls]
-
-    def ok(u: Vec3) -> bool:
-        return (all(vec.dot(u, b.normal) >= b.bound - 1e-9 for b in walls) and vec.norm(u) <= cfg.escape_speed + 1e-9
-                and vec.norm(vec.sub(u, current)) <= dv + 1e-9)
-    kept = _dykstra(v, sets, ok, iterations)
-    if ok(kept):
-        return kept
-    # the wall's limit already below what a tick's escape_accel reaches: the walls and the
-    # speed kept, the acceleration not (a harder stop now, not a dead one at the wall)
-    loose = _dykstra(v, [sets[0]] + sets[2:], lambda u: ok(u) or (
-        all(vec.dot(u, b.normal) >= b.bound - 1e-9 for b in walls) and vec.norm(u) <= cfg.escape_speed + 1e-9),
-        iterations)
-    return loose if all(vec.dot(loose, b.normal) >= b.bound - 1e-6 for b in walls) else v
-
-
 def give_way(found: list[Barrier], limit: float, iterations: int = 80) -> Vec3:
     """The slowest velocity (m/s, at most ``limit``) that meets every barrier: zero when
     standing still is safe, else the least motion that keeps out of the way of an actor or
@@ -842,7 +812,6 @@ def _step(state: NavigatorState, g: Vec3, course: Callable[[Vec3], float], world
         v_new, met = safe_velocity(desired, v, found, cfg, dt, speed_limit=cfg.escape_speed,
                                    accel_limit=cfg.escape_accel)
     if not met:
-        v_new = _walls_kept(v_new, v, found, cfg, dt)
         tight = sorted((b for b in found if vec.dot(v_new, b.normal) < b.bound - 1e-6), key=lambda b: b.gap)
         # a wedge's name is its two sides' ("'A' and the geofence"): each named once
         who = ", ".join(dict.fromkeys(part for b in tight for part in b.name.split(" and "))) or "the limits"

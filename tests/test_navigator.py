@@ -10,8 +10,8 @@ from hypothesis import given, settings, strategies as st
 
 from groundstation.config import ConfigError, load_config
 from groundstation.navigator import (
-    Box, NavigatorConfig, _approach_limit, actor_reserve, barriers, detour, give_way, hold, initial_state,
-    load_navigator_config, nav_bounds, navigate,
+    Box, NavigatorConfig, actor_reserve, barriers, detour, give_way, hold, initial_state, load_navigator_config,
+    nav_bounds, navigate,
 )
 from groundstation.planner import FramingPoint
 from groundstation.safety import geofence_bounds
@@ -136,30 +136,6 @@ def test_an_actor_near_a_wall_across_the_way_is_flown_round_its_open_side():
     assert min(math.dist(o.setpoint.position, eye) for o in outs) >= keep - 1e-9
     assert all(lo[i] - 1e-9 <= o.setpoint.position[i] <= hi[i] + 1e-9 for o in outs for i in range(3))
     assert math.dist(outs[-1].setpoint.position, goal.position) < 0.05
-
-
-def test_a_walker_driving_the_drone_at_a_wall_never_carries_it_through_it():
-    # random:16 on PX4: a walker faster than max_speed drove the drone at the east wall;
-    # fleeing at escape speed, the setpoint reached the wall at 1.07 m/s and stopped dead
-    # there, and the autopilot's lag carried the drone 0.3 m past it (landed). The walls are
-    # hard: whatever the walker does, the setpoint comes at a wall no faster than it can
-    # stop at it (to the one tick in which the limit first falls below the escape's reach)
-    lo, hi = nav_bounds(ARENA, NC)
-    point = (hi[0] - 1.2, 0.0, 1.6)
-    state = initial_state(point, (0.0, 0.0, 0.0), 0.0)
-    dt, t, worst, said = 0.02, 0.0, 0.0, False
-    while t < 3.0:
-        t += dt
-        eye = (hi[0] - 3.2 + 1.2 * t, 0.0, 1.6)  # straight at the drone, towards the wall
-        world = WorldState(t, {"A": Pose.from_heading(t, eye, 0.0)}, velocities={"A": (1.2, 0.0, 0.0)})
-        out = hold(state, point, 0.0, world, t, NC, ARENA, actors=("A",))
-        x, v = state.position, out.setpoint.velocity
-        worst = max(worst, v[0] - _approach_limit(hi[0] - x[0], NC.brake_accel, dt, NC.fence_reaction))
-        assert all(lo[i] - 1e-9 <= out.setpoint.position[i] <= hi[i] + 1e-9 for i in range(3))
-        said = said or any("cannot keep clear of 'A'" in w for w in out.warnings)
-        state = out.state
-    assert worst <= 0.08, worst  # 1.08 m/s over the limit when the escape ignored the walls
-    assert said  # and the walker it cannot keep clear of is said
 
 
 def test_goal_behind_a_box_never_enters_it():
