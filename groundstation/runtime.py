@@ -441,7 +441,8 @@ class DroneLoop:
         if est.position[2] <= floor + DESCENT_DONE_M:
             return None
         self.hold_at = hover_setpoint(t, (est.position[0], est.position[1], floor), est.course)
-        self.spec, self.transition, self.legs = None, None, ()  # as land(): the last shot stays said
+        # the shot is over (the programme and the crew see no shot; the last one stays said)
+        self.spec, self.transition, self.spec_asked, self.legs = None, None, None, ()
         self._descent = t
         asyncio.get_running_loop().create_task(self._descend_then_land())
         return f"landing: down to {floor:.2f} m first, giving way, then LAND"
