@@ -307,7 +307,8 @@ class DroneLoop:
         self.failure: str | None = None
         self._restarting = False
         self._landing = False
-        self._descent: float | None = None  # when the operator's land began its descent (s)
+        #: the operator's land: the hold point of its descent (:attr:`descending`)
+        self._descent: NavSetpoint | None = None
         #: an optional timing hook (benchmarks/bench_station.py): when a dict, each tick adds
         #: the nanoseconds (time.perf_counter_ns) of its phases under "supervisor", "planner",
         #: "navigator", "estimator_controller", "encode_send" and "publish"; None (the
@@ -331,7 +332,7 @@ class DroneLoop:
             raise RuntimeError(f"no fresh mocap of body {self.cfg.body!r}: refusing to take off")
         if self.phase == "flying":
             target = (pose.position[0], pose.position[1], height)
-            self.hold_at, self._descent = hover_setpoint(t, target, pose.heading), None
+            self.hold_at = hover_setpoint(t, target, pose.heading)
             return f"climbing to {height:.2f} m"
         v = self.vehicle
         self.estimator = StateEstimator(self.control_config, pose)
@@ -420,7 +421,6 @@ class DroneLoop:
     async def land(self) -> str:
         """LAND now (the supervisor's landings, a drone not in control)."""
         self.phase = "landing"
-        self._descent = None
         await self.close_stream()
         await self.vehicle.land()
         self.spec, self.transition, self.legs = None, None, ()
@@ -434,37 +434,44 @@ class DroneLoop:
         from min_height (0.5 m) an eye at 1.6 m is 1.1 m above the drone, beyond any
         safety radius. None when the drone is not flying under the station's control
         (then LAND at once)."""
-        if self.phase != "flying" or self.stream is None or self.estimator is None or self._descent is not None:
+        if self.phase != "flying" or self.stream is None or self.estimator is None or self.descending:
             return None
         est = self.estimator.state()
         floor = self.station.config.arena.min_height
         if est.position[2] <= floor + DESCENT_DONE_M:
             return None
-        self.hold_at = hover_setpoint(t, (est.position[0], est.position[1], floor), est.course)
+        self.hold_at = self._descent = hover_setpoint(t, (est.position[0], est.position[1], floor), est.course)
         # the shot is over (the programme and the crew see no shot; the last one stays said)
         self.spec, self.transition, self.spec_asked, self.legs = None, None, None, ()
-        self._descent = t
         asyncio.get_running_loop().create_task(self._descend_then_land())
         return f"landing: down to {floor:.2f} m first, giving way, then LAND"
+
+    @property
+    def descending(self) -> bool:
+        """Whether the operator's land is flying its descent: its hold point is still the
+        one flown (any shot, ``hold`` or ``takeoff`` replaces it, and ends the descent)."""
+        return (self.phase == "flying" and self._descent is not None and self.hold_at is self._descent
+                and self.transition is None)
 
     async def _descend_then_land(self) -> None:
         """Waits for the navigator's descent (:meth:`land_gently`) to reach the floor of
         the flight volume, at most DESCENT_TIMEOUT_S, then LAND (said when it timed out)."""
         st = self.station
-        start = self._descent
+        assert self._descent is not None
+        start = self._descent.t
         floor = st.config.arena.min_height
         try:
-            while self.phase == "flying" and self._descent == start:
+            while self.descending:
                 now = st.clock.now()
                 est = self.estimator.state() if self.estimator is not None else None
                 if est is not None and est.position[2] <= floor + DESCENT_DONE_M:
                     break
-                if start is not None and now - start > DESCENT_TIMEOUT_S:
+                if now - start > DESCENT_TIMEOUT_S:
                     st.event(self.name, "warning", f"the descent did not reach {floor:.2f} m within "
                                                    f"{DESCENT_TIMEOUT_S:g} s: LAND from here")
                     break
                 await st.clock.sleep(1.0 / st.cfg.rate_hz)
-            if self.phase == "flying" and self._descent == start:
+            if self.descending:
                 await self.land()
         except Exception as exc:  # noqa: BLE001
             st.event(self.name, "error", f"land failed: {exc}")
@@ -476,7 +483,7 @@ class DroneLoop:
         if where is None:
             raise RuntimeError("position unknown")
         course = est.course if est is not None else pose.heading  # type: ignore[union-attr]
-        self.hold_at, self._descent = hover_setpoint(t, where, course), None
+        self.hold_at = hover_setpoint(t, where, course)
         self.spec, self.transition, self.sentence, self.spec_asked, self.legs = None, None, "", None, ()
         return f"holding at ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f})"
 
@@ -507,7 +514,6 @@ class DroneLoop:
                                 actors=tuple(st.actor_names(world)),
                                 framing=tuple(s.name for s in self.spec.subjects) if self.spec is not None else ())
             self.spec, self.transition, self.hold_at, self.hint = flights[0].spec, flights[0], None, None
-            self._descent = None
             self.legs = legs[1:]
             self.spec_asked, self.sentence = spec, sentence
             notes = tuple(dict.fromkeys(tuple(spec.warnings) + tuple(w for f in flights for w in f.warnings)))
@@ -541,7 +547,7 @@ class DroneLoop:
         tr = plan_flight(traj, self._planned(t, world, spec), pose, self.camera, t, st.planner_config, st.config.arena,
                          camera_pitch=self._gimbal_pitch_now(), actors=tuple(st.actor_names(world)))
         self.spec, self.transition, self.hold_at, self.hint, self.legs = tr.spec, tr, None, None, ()
-        self.spec_asked, self.sentence, self._descent = tr.spec, f"traj fly {name}", None
+        self.spec_asked, self.sentence = tr.spec, f"traj fly {name}"
         self.warnings = tr.warnings
         joins = f", joining them over {tr.approach_s:.1f} s" if tr.approach_s > 0 else ""
         return f"flying {name}: {traj.duration:g} s of keyframes{joins}", tr.warnings
@@ -554,7 +560,7 @@ class DroneLoop:
                              mode=st.interpolation, actors=st.actor_names(world),
                              camera_pitch=self._gimbal_pitch_now())
         self.spec, self.transition = spec, tr
-        self.hold_at, self._descent = None, None
+        self.hold_at = None
         st.event(self.name, "info", f"the transition: {tr.length:.1f} m in {tr.tf - tr.t0:.1f} s")
 
     def in_command(self) -> bool:
